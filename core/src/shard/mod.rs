@@ -1,0 +1,1 @@
+//! Shard format (in progress).

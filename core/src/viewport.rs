@@ -1,0 +1,68 @@
+//! The zoom viewport (latentfusion-notes §0, original `Camera.zoom`): a square box of side S·d'/z in
+//! full-frame pixels, centred on the projection of the object origin.
+
+use glam::Vec3;
+
+use crate::camera::Intrinsics;
+
+/// An axis-aligned box in full-frame pixel coordinates, [x0, x1) x [y0, y1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Viewport {
+    /// Left edge, pixels.
+    pub x0: f32,
+    /// Top edge, pixels.
+    pub y0: f32,
+    /// Right edge, pixels.
+    pub x1: f32,
+    /// Bottom edge, pixels.
+    pub y1: f32,
+}
+
+/// The original's `camera_dist` d' for crop size S (`optimal_camera_dist(f=615.4991, S, r=0.5,
+/// slack=128/S)`): 5.78 at S = 128 and 2.854 at S = 256; other sizes scale as 1/S from S = 256.
+pub fn default_camera_dist(size: u32) -> f32 {
+    match size {
+        128 => 5.78,
+        256 => 2.854,
+        s => 2.854 * 256.0 / s as f32,
+    }
+}
+
+impl Viewport {
+    /// Width in pixels.
+    pub fn width(&self) -> f32 {
+        self.x1 - self.x0
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> f32 {
+        self.y1 - self.y0
+    }
+
+    /// The zoom box for an object whose origin is at camera-frame `origin`: side `size·camera_dist/z`
+    /// (the focal length cancels, as in the original), centred on the origin's projection.
+    pub fn zoom(k: &Intrinsics, origin: Vec3, size: u32, camera_dist: f32) -> Viewport {
+        let c = k.project(origin);
+        let half = 0.5 * size as f32 * camera_dist / origin.z;
+        Viewport { x0: c.x - half, y0: c.y - half, x1: c.x + half, y1: c.y + half }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zoom_box_is_centred_and_scales_with_depth() {
+        let k = Intrinsics::ORIGINAL;
+        let near = Viewport::zoom(&k, Vec3::new(0.1, 0.0, 2.0), 128, 5.78);
+        let far = Viewport::zoom(&k, Vec3::new(0.2, 0.0, 4.0), 128, 5.78);
+        assert!((near.width() - 128.0 * 5.78 / 2.0).abs() < 1e-3);
+        assert!((near.width() - 2.0 * far.width()).abs() < 1e-3);
+        // Same ray through both origins: same centre.
+        assert!(((near.x0 + near.x1) - (far.x0 + far.x1)).abs() < 1e-3);
+        // At z = d' the crop is native resolution only when fx = S·d'/side, i.e. side = S.
+        let native = Viewport::zoom(&k, Vec3::new(0.0, 0.0, 5.78), 128, 5.78);
+        assert!((native.width() - 128.0).abs() < 1e-3);
+    }
+}

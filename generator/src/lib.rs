@@ -1,0 +1,8 @@
+//! The data engine of latentfusion-rs: meshes (procedural ShapeNet-like objects or the user's files),
+//! random materials, textures and lights, a CPU ray tracer with Beckmann microfacet shading, and
+//! deterministic, resumable, sharded datasets.
+//!
+//! Pipeline: mesh → scene → render → shard.
+#![forbid(unsafe_code)]
+
+pub mod mesh;
