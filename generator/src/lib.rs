@@ -5,4 +5,8 @@
 //! Pipeline: mesh → scene → render → shard.
 #![forbid(unsafe_code)]
 
+pub mod bsdf;
 pub mod mesh;
+pub mod microfacet;
+pub mod procedural;
+pub mod texture;

@@ -1,6 +1,12 @@
 //! Triangle meshes: the one in-memory form every loader and the procedural generator produce, its
 //! validation (NaN and degenerate faces dropped) and the LatentFusion normalisation.
 
+mod discover;
+mod gltf;
+mod obj;
+mod off;
+mod ply;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 

@@ -1,0 +1,1 @@
+//! BSDF (in progress).

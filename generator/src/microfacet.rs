@@ -1,0 +1,1 @@
+//! Beckmann microfacet distribution (in progress).

@@ -1,0 +1,1 @@
+//! Procedural ShapeNet-like objects (in progress).
