@@ -6,7 +6,12 @@
 #![forbid(unsafe_code)]
 
 pub mod bsdf;
+pub mod config;
+pub mod job;
 pub mod mesh;
 pub mod microfacet;
 pub mod procedural;
+pub mod render;
+pub mod scene;
 pub mod texture;
+pub mod worker;

@@ -7,7 +7,13 @@ mod obj;
 mod off;
 mod ply;
 
-use std::path::PathBuf;
+pub use discover::{MESH_EXTENSIONS, discover_meshes, mesh_id};
+pub use gltf::load_gltf;
+pub use obj::load_obj;
+pub use off::load_off;
+pub use ply::load_ply;
+
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use glam::{Vec2, Vec3};
@@ -48,6 +54,19 @@ pub enum MeshError {
     },
 }
 
+/// Loads a mesh file by its extension (case-insensitive: obj, gltf, glb, off, ply) and validates it.
+pub fn load_mesh(path: &Path) -> Result<TriMesh, MeshError> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let mesh = match ext.as_str() {
+        "obj" => load_obj(path)?,
+        "gltf" | "glb" => load_gltf(path)?,
+        "off" => load_off(path)?,
+        "ply" => load_ply(path)?,
+        _ => return Err(MeshError::Unsupported { path: path.to_owned() }),
+    };
+    mesh.validated(path)
+}
+
 /// A material slot as the source file describes it (ShapeNet: one per `usemtl`).
 #[derive(Clone, Debug, Default)]
 pub struct SourceMaterial {
@@ -67,7 +86,8 @@ pub struct TriMesh {
     pub positions: Vec<Vec3>,
     /// Per-vertex shading normals; empty means use face normals.
     pub normals: Vec<Vec3>,
-    /// Per-vertex texture coordinates; empty means the mesh has no UVs (triplanar texturing).
+    /// Per-vertex texture coordinates, OBJ convention (v = 0 at the image bottom); empty means the
+    /// mesh has no UVs (triplanar texturing).
     pub uvs: Vec<Vec2>,
     /// Triangles as vertex indices.
     pub triangles: Vec<[u32; 3]>,

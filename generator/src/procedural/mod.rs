@@ -1,1 +1,74 @@
-//! Procedural ShapeNet-like objects (in progress).
+//! Procedural ShapeNet-like objects, the embedded default training set (LatentFusion trains on
+//! ShapeNet): category templates (chair, table, mug, bottle, lamp, tool) and random assemblies built
+//! from parametric parts, each part its own material slot. Output is +y up, roughly unit size and not
+//! normalised (the caller normalises to a random diameter).
+
+pub mod components;
+pub mod profile;
+
+mod assembly;
+mod compose;
+mod grid;
+#[cfg(test)]
+mod tests;
+
+use rand::Rng;
+
+use crate::mesh::TriMesh;
+
+/// Object category of a procedural object.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Category {
+    /// Seat, back, four legs, optional arms.
+    Chair,
+    /// Top on legs or a pedestal.
+    Table,
+    /// Hollow lathed body with a handle.
+    Mug,
+    /// Lathed body, neck and cap.
+    Bottle,
+    /// Base, pole and shade.
+    Lamp,
+    /// Handle and head: hammer, screwdriver or spatula.
+    Tool,
+    /// 3 to 8 random parts glued together, often mirror-symmetric.
+    Assembly,
+}
+
+impl Category {
+    /// Every category, in declaration order.
+    pub const ALL: [Category; 7] =
+        [Category::Chair, Category::Table, Category::Mug, Category::Bottle, Category::Lamp, Category::Tool, Category::Assembly];
+
+    /// Lower-case name, e.g. for object ids.
+    pub fn name(self) -> &'static str {
+        match self {
+            Category::Chair => "chair",
+            Category::Table => "table",
+            Category::Mug => "mug",
+            Category::Bottle => "bottle",
+            Category::Lamp => "lamp",
+            Category::Tool => "tool",
+            Category::Assembly => "assembly",
+        }
+    }
+}
+
+/// A random object of `category` (about 2k to 20k triangles, one connected shape).
+pub fn object(category: Category, rng: &mut impl Rng) -> TriMesh {
+    match category {
+        Category::Chair => compose::chair(rng),
+        Category::Table => compose::table(rng),
+        Category::Mug => compose::mug(rng),
+        Category::Bottle => compose::bottle(rng),
+        Category::Lamp => compose::lamp(rng),
+        Category::Tool => compose::tool(rng),
+        Category::Assembly => assembly::assembly(rng),
+    }
+}
+
+/// A random object of a uniformly drawn category.
+pub fn random_object(rng: &mut impl Rng) -> (Category, TriMesh) {
+    let category = Category::ALL[rng.random_range(0..Category::ALL.len())];
+    (category, object(category, rng))
+}

@@ -1,0 +1,190 @@
+//! The shard writer: a reproducible POSIX ustar tar (fixed order, mtime 0, uid/gid 0, mode 0644, no
+//! owner names) written as `*.tar.tmp` and renamed when finished, then the index, also via a `.tmp`.
+
+use std::collections::{BTreeMap, HashSet};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use super::codec::EncodedView;
+use super::error::ShardError;
+use super::index::{
+    BLOCK, FORMAT, ObjectEntry, ShardIndex, VERSION, ViewPart, object_member, validate_key, view_member,
+};
+use super::{index_name, shard_name};
+
+/// What [`ShardWriter::finish`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShardSummary {
+    /// The tar file.
+    pub tar: PathBuf,
+    /// The index file.
+    pub index: PathBuf,
+    /// Objects written.
+    pub objects: usize,
+    /// Views written, all objects together.
+    pub views: usize,
+    /// Size of the tar in bytes.
+    pub tar_bytes: u64,
+}
+
+/// Writes one shard. Dropping it unfinished leaves only `shard-N.tar.tmp`, never a complete-looking shard.
+pub struct ShardWriter {
+    dir: PathBuf,
+    shard: usize,
+    meta: serde_json::Value,
+    tmp: PathBuf,
+    builder: tar::Builder<BufWriter<File>>,
+    position: u64,
+    objects: Vec<ObjectEntry>,
+    keys: HashSet<String>,
+}
+
+impl ShardWriter {
+    /// Starts shard `index` in `dir` (created if needed); `meta` goes into the index file.
+    pub fn create(dir: &Path, index: usize, meta: serde_json::Value) -> Result<ShardWriter, ShardError> {
+        std::fs::create_dir_all(dir).map_err(|e| ShardError::io(dir, e))?;
+        let tmp = tmp_path(&dir.join(shard_name(index)));
+        let file = File::create(&tmp).map_err(|e| ShardError::io(&tmp, e))?;
+        Ok(ShardWriter {
+            dir: dir.to_path_buf(),
+            shard: index,
+            meta,
+            tmp,
+            builder: tar::Builder::new(BufWriter::new(file)),
+            position: 0,
+            objects: Vec::new(),
+            keys: HashSet::new(),
+        })
+    }
+
+    /// Appends one object: `<key>.object.json`, then the four members of each view in order.
+    /// The key must pass [`super::validate_key`] and be new to this shard; `object` must be a JSON object.
+    pub fn add_object(
+        &mut self,
+        key: &str,
+        object: &serde_json::Value,
+        views: &[EncodedView],
+    ) -> Result<(), ShardError> {
+        validate_key(key, views.len())?;
+        if self.keys.contains(key) {
+            return Err(ShardError::Key { key: key.into(), reason: "already in this shard".into() });
+        }
+        let object_name = object_member(key);
+        if !object.is_object() {
+            return Err(ShardError::invalid(&self.tmp, &object_name, "must be a JSON object"));
+        }
+        let object_bytes = serde_json::to_vec(object).map_err(|source| ShardError::Json {
+            path: self.tmp.display().to_string(),
+            member: object_name.clone(),
+            source,
+        })?;
+        let mut members = BTreeMap::new();
+        members.insert(object_name.clone(), self.append(&object_name, &object_bytes)?);
+        for (v, view) in views.iter().enumerate() {
+            for part in ViewPart::ALL {
+                let name = view_member(key, v, part);
+                let span = self.append(&name, view.bytes(part))?;
+                members.insert(name, span);
+            }
+        }
+        self.keys.insert(key.to_string());
+        self.objects.push(ObjectEntry { key: key.into(), views: views.len(), members });
+        Ok(())
+    }
+
+    /// Appends one member with the fixed header; returns [offset of its data, size].
+    fn append(&mut self, name: &str, data: &[u8]) -> Result<[u64; 2], ShardError> {
+        let io = |e| ShardError::io(&self.tmp, e);
+        let size = data.len() as u64;
+        let mut header = tar::Header::new_ustar();
+        header.set_path(name).map_err(io)?;
+        header.set_size(size);
+        header.set_mode(0o644);
+        header.set_uid(0);
+        header.set_gid(0);
+        header.set_mtime(0);
+        header.set_entry_type(tar::EntryType::Regular);
+        header.set_cksum();
+        self.builder.append(&header, data).map_err(io)?;
+        let offset = self.position + BLOCK;
+        self.position = offset + size.div_ceil(BLOCK) * BLOCK;
+        Ok([offset, size])
+    }
+
+    /// Closes the tar (end-of-archive blocks, fsync, rename), then writes the index atomically.
+    /// An index left from an earlier run of this shard is removed before the new tar lands.
+    pub fn finish(self) -> Result<ShardSummary, ShardError> {
+        let io = |e| ShardError::io(&self.tmp, e);
+        let buffered = self.builder.into_inner().map_err(io)?;
+        let file = buffered.into_inner().map_err(|e| io(e.into_error()))?;
+        file.sync_all().map_err(io)?;
+        let tar_bytes = file.metadata().map_err(io)?.len();
+        if tar_bytes != self.position + 2 * BLOCK {
+            let reason = format!("wrote {tar_bytes} bytes, expected {}", self.position + 2 * BLOCK);
+            return Err(ShardError::invalid(&self.tmp, "tar", reason));
+        }
+        let tar = self.dir.join(shard_name(self.shard));
+        let index_path = self.dir.join(index_name(self.shard));
+        remove_if_present(&index_path)?;
+        rename_durably(&self.tmp, &tar)?;
+        let summary = ShardSummary {
+            tar,
+            index: index_path,
+            objects: self.objects.len(),
+            views: self.objects.iter().map(|o| o.views).sum(),
+            tar_bytes,
+        };
+        let index = ShardIndex {
+            format: FORMAT.into(),
+            version: VERSION,
+            shard: self.shard,
+            tar: shard_name(self.shard),
+            tar_bytes,
+            objects: self.objects,
+            meta: self.meta,
+        };
+        write_atomically(&summary.index, &index)?;
+        Ok(summary)
+    }
+}
+
+/// `path` with `.tmp` appended.
+pub(crate) fn tmp_path(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".tmp");
+    PathBuf::from(name)
+}
+
+fn remove_if_present(path: &Path) -> Result<(), ShardError> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(ShardError::io(path, e)),
+        _ => Ok(()),
+    }
+}
+
+/// Serialises `index` to `path.tmp`, fsyncs it and renames it to `path`.
+fn write_atomically(path: &Path, index: &ShardIndex) -> Result<(), ShardError> {
+    let tmp = tmp_path(path);
+    let io = |e| ShardError::io(&tmp, e);
+    let mut bytes = serde_json::to_vec_pretty(index).map_err(|source| ShardError::Json {
+        path: tmp.display().to_string(),
+        member: "index".into(),
+        source,
+    })?;
+    bytes.push(b'\n');
+    let mut file = File::create(&tmp).map_err(io)?;
+    file.write_all(&bytes).map_err(io)?;
+    file.sync_all().map_err(io)?;
+    rename_durably(&tmp, path)
+}
+
+/// Renames `from` to `to` and, on Unix, fsyncs the directory so that the rename survives a crash.
+fn rename_durably(from: &Path, to: &Path) -> Result<(), ShardError> {
+    std::fs::rename(from, to).map_err(|e| ShardError::io(to, e))?;
+    #[cfg(unix)]
+    if let Some(dir) = to.parent().filter(|d| !d.as_os_str().is_empty()) {
+        File::open(dir).and_then(|d| d.sync_all()).map_err(|e| ShardError::io(dir, e))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,263 @@
+//! The generation job: the shard files this worker owns, each a deterministic function of
+//! (config, shard index); complete shards are skipped, so a killed run resumes where it stopped.
+//! Per object: mesh → normalise → random materials → BVH → V views → PNG-encoded shard sample.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use latentfusion_core::shard::{self, EncodedView, ShardError, ShardWriter, encode_view};
+use latentfusion_core::fsutil::write_atomic;
+use latentfusion_core::{View, seed};
+use rayon::prelude::*;
+use serde::Serialize;
+use serde_json::json;
+
+use crate::config::{GenerateConfig, Mode};
+use crate::mesh::{MeshError, TriMesh, discover_meshes, load_mesh, mesh_id};
+use crate::render::{Object, RenderSettings, render_counted};
+use crate::scene::{sample_lights, sample_materials, sample_pose, uniform, view_camera};
+use crate::texture::{TextureError, TextureLibrary};
+use crate::worker::Worker;
+
+/// Why a job could not run (a bad object is not one: it is skipped and reported).
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    /// Writing a shard failed.
+    #[error(transparent)]
+    Shard(#[from] ShardError),
+    /// The mesh folder could not be listed or holds no meshes.
+    #[error(transparent)]
+    Meshes(#[from] MeshError),
+    /// The texture folder could not be used.
+    #[error(transparent)]
+    Textures(#[from] TextureError),
+    /// Writing the summary failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// File being written.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+}
+
+/// An object that was skipped, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct Failure {
+    /// The object's global index.
+    pub object: usize,
+    /// Where its mesh came from.
+    pub source: String,
+    /// The error.
+    pub reason: String,
+}
+
+/// What a job did.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Summary {
+    /// Shards written by this run.
+    pub shards_written: usize,
+    /// Shards found complete and skipped.
+    pub shards_skipped: usize,
+    /// Objects written.
+    pub objects: usize,
+    /// Views written.
+    pub views: usize,
+    /// Rays traced.
+    pub rays: u64,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Skipped objects (meshes that failed to load) and unreadable textures.
+    pub failures: Vec<Failure>,
+}
+
+impl Summary {
+    /// Views per second.
+    pub fn views_per_s(&self) -> f64 {
+        self.views as f64 / self.seconds.max(1e-9)
+    }
+}
+
+/// Where objects come from: procedural ShapeNet-like objects, or the meshes of a folder (object i uses
+/// mesh i mod n of the sorted list).
+enum Source {
+    Procedural,
+    Folder { root: PathBuf, meshes: Vec<PathBuf> },
+}
+
+/// A generation run over `out` for one worker.
+pub struct Job {
+    cfg: GenerateConfig,
+    out: PathBuf,
+    worker: Worker,
+    source: Source,
+    textures: TextureLibrary,
+    progress: bool,
+}
+
+impl Job {
+    /// Prepares a job: lists the mesh and texture folders of the config.
+    pub fn new(cfg: GenerateConfig, out: &Path, worker: Worker, progress: bool) -> Result<Job, JobError> {
+        let source = match &cfg.meshes {
+            None => Source::Procedural,
+            Some(root) => {
+                let meshes = discover_meshes(root)?;
+                if meshes.is_empty() {
+                    return Err(MeshError::Empty { path: root.clone(), reason: "no mesh files in the folder".into() }.into());
+                }
+                Source::Folder { root: root.clone(), meshes }
+            }
+        };
+        let textures = match &cfg.textures {
+            None => TextureLibrary::procedural(),
+            Some(dir) => TextureLibrary::from_dir(dir)?,
+        };
+        Ok(Job { cfg, out: out.to_path_buf(), worker, source, textures, progress })
+    }
+
+    /// The shard files this worker owns and that are not complete yet.
+    pub fn pending_shards(&self) -> Vec<usize> {
+        (0..self.cfg.num_shard_files()).filter(|&s| self.worker.owns(s) && !shard::is_complete(&self.out, s)).collect()
+    }
+
+    /// Objects of shard file `shard`, as global indices.
+    fn shard_objects(&self, shard: usize) -> std::ops::Range<usize> {
+        let per = self.cfg.objects_per_shard;
+        shard * per..((shard + 1) * per).min(self.cfg.objects)
+    }
+
+    /// Writes every pending shard, then `summary-I-of-N.json` in the output folder.
+    pub fn run(&self) -> Result<Summary, JobError> {
+        let start = Instant::now();
+        let owned = (0..self.cfg.num_shard_files()).filter(|&s| self.worker.owns(s)).count();
+        let pending = self.pending_shards();
+        let mut summary = Summary { shards_skipped: owned - pending.len(), ..Default::default() };
+        let total_views: usize = pending.iter().map(|&s| self.shard_objects(s).len() * self.cfg.views).sum();
+        let bar = self.progress_bar(total_views as u64);
+        for &s in &pending {
+            self.write_shard(s, &bar, &mut summary)?;
+            summary.shards_written += 1;
+            tracing::info!(shard = s, objects = summary.objects, views = summary.views, "shard complete");
+        }
+        bar.finish_and_clear();
+        summary.failures.extend(self.textures.failures().into_iter().map(|(path, reason)| Failure {
+            object: usize::MAX,
+            source: path.display().to_string(),
+            reason,
+        }));
+        summary.seconds = start.elapsed().as_secs_f64();
+        self.write_summary(&summary)?;
+        Ok(summary)
+    }
+
+    fn progress_bar(&self, views: u64) -> ProgressBar {
+        if !self.progress {
+            return ProgressBar::hidden();
+        }
+        let bar = ProgressBar::new(views);
+        let style = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} views  {per_sec}  ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        bar.set_style(style);
+        bar
+    }
+
+    fn write_shard(&self, s: usize, bar: &ProgressBar, summary: &mut Summary) -> Result<(), JobError> {
+        let shard_seed = seed::derive(self.cfg.seed, &[s as u64]);
+        let meta = json!({
+            "generator": concat!("latentfusion-generator ", env!("CARGO_PKG_VERSION")),
+            "seed": self.cfg.seed,
+            "shard_seed": shard_seed,
+            "config": self.cfg,
+        });
+        let mut writer = ShardWriter::create(&self.out, s, meta)?;
+        for g in self.shard_objects(s) {
+            match self.render_object(shard_seed, g, bar, &mut summary.rays) {
+                Ok((key, object_json, views)) => {
+                    writer.add_object(&key, &object_json, &views)?;
+                    summary.objects += 1;
+                    summary.views += views.len();
+                }
+                Err(failure) => {
+                    tracing::warn!(object = g, source = %failure.source, reason = %failure.reason, "object skipped");
+                    bar.inc(self.cfg.views as u64);
+                    summary.failures.push(failure);
+                }
+            }
+        }
+        writer.finish()?;
+        Ok(())
+    }
+
+    /// Builds object `g` and renders and encodes its views.
+    fn render_object(
+        &self,
+        shard_seed: u64,
+        g: usize,
+        bar: &ProgressBar,
+        rays: &mut u64,
+    ) -> Result<(String, serde_json::Value, Vec<EncodedView>), Failure> {
+        let mut rng = seed::rng(shard_seed, &[g as u64, 0]);
+        let (key, source, mesh) = self.object_mesh(g, &mut rng)?;
+        let fail = |reason: String| Failure { object: g, source: source.clone(), reason };
+        let mut mesh = mesh;
+        let diameter = uniform(&mut rng, self.cfg.diameter);
+        let normalization = mesh.normalize(diameter);
+        let materials = sample_materials(&self.cfg, mesh.materials.len(), &self.textures, &mut rng);
+        let material_info: Vec<_> = materials.iter().map(|m| m.info()).collect();
+        let triangles = mesh.triangles.len();
+        let object = Object::new(mesh, materials);
+        let settings = RenderSettings { spp: self.cfg.spp, bounces: self.cfg.bounces, shadows: self.cfg.shadows };
+        let mut views: Vec<View> = Vec::with_capacity(self.cfg.views);
+        let mut view_lights = Vec::with_capacity(self.cfg.views);
+        for v in 0..self.cfg.views {
+            let mut vrng = seed::rng(shard_seed, &[g as u64, 1, v as u64]);
+            let pose = sample_pose(&self.cfg, diameter / 2.0, &mut vrng);
+            let lights = sample_lights(&self.cfg, pose.translation, &mut vrng);
+            let camera = view_camera(&self.cfg, pose);
+            let (view, n) = render_counted(&object, &camera, &lights, &settings, seed::derive(shard_seed, &[g as u64, 2, v as u64]));
+            *rays += n;
+            views.push(view);
+            view_lights.push(json!({ "lights": lights }));
+            bar.inc(1);
+        }
+        let full = self.cfg.camera.intrinsics();
+        let full_frame = (self.cfg.mode == Mode::Crop).then_some(&full);
+        let encoded: Result<Vec<EncodedView>, ShardError> = views.par_iter().map(|v| encode_view(v, full_frame)).collect();
+        let encoded = encoded.map_err(|e| fail(e.to_string()))?;
+        let object_json = json!({
+            "key": key,
+            "index": g,
+            "source": source,
+            "triangles": triangles,
+            "diameter": diameter,
+            "normalization": normalization,
+            "materials": material_info,
+            "views": view_lights,
+        });
+        Ok((key, object_json, encoded))
+    }
+
+    /// The mesh of object `g` with its key and a description of its source.
+    fn object_mesh(&self, g: usize, rng: &mut seed::Rng) -> Result<(String, String, TriMesh), Failure> {
+        match &self.source {
+            Source::Procedural => {
+                let (category, mesh) = crate::procedural::random_object(rng);
+                let name = category.name();
+                Ok((format!("{g:06}-{name}"), format!("procedural:{name}"), mesh))
+            }
+            Source::Folder { root, meshes } => {
+                let path = &meshes[g % meshes.len()];
+                let source = path.display().to_string();
+                let mesh = load_mesh(path).map_err(|e| Failure { object: g, source: source.clone(), reason: e.to_string() })?;
+                Ok((format!("{g:06}-{}", mesh_id(root, path)), source, mesh))
+            }
+        }
+    }
+
+    fn write_summary(&self, summary: &Summary) -> Result<(), JobError> {
+        let path = self.out.join(format!("summary-{:04}-of-{:04}.json", self.worker.index, self.worker.count));
+        let text = serde_json::to_vec_pretty(summary).map_err(std::io::Error::from);
+        text.and_then(|t| write_atomic(&path, &t)).map_err(|source| JobError::Io { path, source })
+    }
+}

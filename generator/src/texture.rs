@@ -1,1 +1,0 @@
-//! Textures (in progress).

@@ -1,0 +1,106 @@
+//! `latentfusion inspect`: what a shard holds, and a contact sheet (colour, colour-mapped depth,
+//! mask) of some of its views.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use image::{Rgb, RgbImage, imageops};
+use latentfusion_core::View;
+use latentfusion_core::fsutil::write_atomic;
+use latentfusion_core::shard::ShardReader;
+
+#[derive(Args, Debug)]
+pub struct InspectArgs {
+    /// A shard-NNNNNN.tar (or its .json index).
+    shard: PathBuf,
+    /// Write a contact sheet PNG here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Objects on the contact sheet.
+    #[arg(long, default_value_t = 4)]
+    objects: usize,
+    /// Views per object on the contact sheet.
+    #[arg(long, default_value_t = 6)]
+    views: usize,
+    /// Height of one cell of the sheet, pixels.
+    #[arg(long, default_value_t = 120)]
+    cell: u32,
+}
+
+/// Lists the shard and writes the sheet.
+pub fn run(args: InspectArgs) -> anyhow::Result<()> {
+    let reader = ShardReader::open(&args.shard)?;
+    let objects = reader.objects();
+    let views: usize = objects.iter().map(|o| o.views).sum();
+    println!("{}: {} objects, {} views", reader.tar_path().display(), objects.len(), views);
+    println!("{:<36} {:>5} {:>9} {:>9}  source", "key", "views", "diameter", "triangles");
+    for o in objects {
+        let meta = reader.read_object_json(&o.key)?;
+        println!(
+            "{:<36} {:>5} {:>9.3} {:>9}  {}",
+            o.key,
+            o.views,
+            meta["diameter"].as_f64().unwrap_or(f64::NAN),
+            meta["triangles"].as_u64().unwrap_or(0),
+            meta["source"].as_str().unwrap_or("?")
+        );
+    }
+    if let Some(out) = &args.out {
+        let mut rows = Vec::new();
+        for o in objects.iter().take(args.objects) {
+            let views: Vec<View> = (0..o.views.min(args.views)).map(|v| reader.read_view(&o.key, v)).collect::<Result<_, _>>()?;
+            rows.push(views);
+        }
+        let sheet = contact_sheet(&rows, args.cell);
+        let mut png = Vec::new();
+        sheet.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+        write_atomic(out, &png).with_context(|| format!("writing {}", out.display()))?;
+        println!("contact sheet: {}", out.display());
+    }
+    Ok(())
+}
+
+/// One row per object: for each view, colour, depth (turbo colour map) and mask side by side.
+fn contact_sheet(rows: &[Vec<View>], cell_h: u32) -> RgbImage {
+    let aspect = rows.first().and_then(|r| r.first()).map_or(1.0, |v| v.color.width() as f32 / v.color.height() as f32);
+    let cell_w = (cell_h as f32 * aspect).round() as u32;
+    let cols = rows.iter().map(Vec::len).max().unwrap_or(0) as u32 * 3;
+    let gap = 2;
+    let mut sheet = RgbImage::from_pixel(cols.max(1) * (cell_w + gap), rows.len().max(1) as u32 * (cell_h + gap), Rgb([32, 32, 32]));
+    for (r, views) in rows.iter().enumerate() {
+        for (c, view) in views.iter().enumerate() {
+            let cells = [view.color.clone(), depth_colormap(view), gray_to_rgb(&view.mask)];
+            for (k, img) in cells.iter().enumerate() {
+                let small = imageops::resize(img, cell_w, cell_h, imageops::FilterType::Triangle);
+                let x = (c as u32 * 3 + k as u32) * (cell_w + gap);
+                imageops::replace(&mut sheet, &small, x as i64, (r as u32 * (cell_h + gap)) as i64);
+            }
+        }
+    }
+    sheet
+}
+
+fn gray_to_rgb(img: &image::GrayImage) -> RgbImage {
+    RgbImage::from_fn(img.width(), img.height(), |x, y| Rgb([img.get_pixel(x, y).0[0]; 3]))
+}
+
+/// Foreground depth mapped near (red) to far (blue) with Google's Turbo; background black.
+fn depth_colormap(view: &View) -> RgbImage {
+    let fg = view.depth.pixels().map(|p| p.0[0]).filter(|&z| z > 0.0);
+    let (lo, hi) = fg.fold((f32::INFINITY, 0.0f32), |(lo, hi), z| (lo.min(z), hi.max(z)));
+    RgbImage::from_fn(view.depth.width(), view.depth.height(), |x, y| {
+        let z = view.depth.get_pixel(x, y).0[0];
+        if z <= 0.0 { Rgb([0, 0, 0]) } else { turbo(1.0 - (z - lo) / (hi - lo).max(1e-9)) }
+    })
+}
+
+/// Turbo colour map, polynomial approximation (Mikhailov 2019), t in [0, 1].
+fn turbo(t: f32) -> Rgb<u8> {
+    let t = t.clamp(0.0, 1.0);
+    let poly = |c: [f32; 6]| c.iter().rev().fold(0.0, |acc, k| acc * t + k);
+    let r = poly([0.1357, 4.6154, -42.6603, 132.1311, -152.9424, 59.2864]);
+    let g = poly([0.0914, 2.1942, 4.8430, -14.1850, 4.2773, 2.8296]);
+    let b = poly([0.1067, 12.6419, -60.5821, 110.3628, -89.9031, 27.3482]);
+    Rgb([r, g, b].map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+}

@@ -1,0 +1,62 @@
+//! Command-line interface: one subcommand per stage.
+
+mod generate;
+mod inspect;
+mod render;
+
+use clap::{Parser, Subcommand};
+use tracing_subscriber::EnvFilter;
+
+/// LatentFusion in Rust: 6D pose of unseen objects from a few posed RGB-D reference views.
+#[derive(Parser, Debug)]
+#[command(name = "latentfusion", version, about)]
+pub struct Cli {
+    /// More logging (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// No progress bars, warnings and errors only.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a sharded synthetic dataset (procedural ShapeNet-like objects or your meshes).
+    Generate(generate::GenerateArgs),
+    /// Render one mesh with a given camera: colour, mask, 16-bit depth PNG, float depth .npy.
+    Render(render::RenderArgs),
+    /// List a shard's objects and views and write a contact sheet PNG.
+    Inspect(inspect::InspectArgs),
+}
+
+/// Structured logs on stderr (tracing).
+pub fn init_logging(verbose: u8, quiet: bool) {
+    let level = match (quiet, verbose) {
+        (true, _) => "warn",
+        (false, 0) => "warn,latentfusion=info",
+        (false, 1) => "info",
+        _ => "debug",
+    };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(level));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    QUIET.set(quiet).ok();
+}
+
+static QUIET: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+
+/// Whether progress bars should be drawn.
+pub fn show_progress() -> bool {
+    !QUIET.get().copied().unwrap_or(false)
+}
+
+/// Runs a subcommand.
+pub fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Generate(args) => generate::run(args),
+        Command::Render(args) => render::run(args),
+        Command::Inspect(args) => inspect::run(args),
+    }
+}

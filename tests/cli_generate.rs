@@ -1,0 +1,157 @@
+//! End-to-end tests of `latentfusion generate`, `render` and `inspect`, driven exactly as the README
+//! and the issues write them: determinism, resume after an interruption, scheduler variables, errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_latentfusion"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("--quiet");
+    for var in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_MIN", "JOB_COMPLETION_INDEX", "OMPI_COMM_WORLD_RANK", "OMPI_COMM_WORLD_SIZE"] {
+        c.env_remove(var);
+    }
+    c
+}
+
+fn ok(out: Output) -> String {
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "command failed: {text}");
+    text
+}
+
+/// configs/smoke.toml with shards of 2 objects, next to `out`.
+fn smoke_config(out: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke.toml")).unwrap();
+    assert!(text.contains("objects_per_shard = 8"));
+    let path = out.with_extension("toml");
+    std::fs::write(&path, text.replace("objects_per_shard = 8", "objects_per_shard = 2")).unwrap();
+    path
+}
+
+/// The smoke config, made smaller: 4 objects in 2 shards of 2, 3 views each.
+fn generate(out: &Path, extra: &[&str]) -> Command {
+    let mut c = bin();
+    c.args(["generate", "--config"]).arg(smoke_config(out));
+    c.args(["--objects", "4", "--views", "3", "--out"]).arg(out).args(extra);
+    c
+}
+
+/// Every shard file of a folder, name → bytes (summaries excluded: they hold timings).
+fn shard_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    files
+        .into_iter()
+        .filter(|p| p.file_name().unwrap().to_str().unwrap().starts_with("shard-"))
+        .map(|p| (p.file_name().unwrap().to_str().unwrap().to_string(), std::fs::read(&p).unwrap()))
+        .collect()
+}
+
+#[test]
+fn same_seed_same_bytes_and_a_killed_run_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    ok(generate(&a, &[]).output().unwrap());
+    ok(generate(&b, &[]).output().unwrap());
+    let first = shard_bytes(&a);
+    assert_eq!(first.len(), 4, "2 shards, each a tar and an index");
+    assert_eq!(first, shard_bytes(&b));
+    // Simulated interruption: shard 1 lost, a half-written temporary left behind.
+    std::fs::remove_file(a.join("shard-000001.json")).unwrap();
+    std::fs::rename(a.join("shard-000001.tar"), a.join("shard-000001.tar.tmp")).unwrap();
+    let text = ok(generate(&a, &[]).output().unwrap());
+    assert!(text.contains("1 shards written, 1 already complete"), "{text}");
+    assert_eq!(first, shard_bytes(&a));
+    // A different seed gives different data.
+    let c = tmp.path().join("c");
+    ok(generate(&c, &["--seed", "7"]).output().unwrap());
+    assert_ne!(first, shard_bytes(&c));
+}
+
+#[test]
+fn workers_from_flags_and_schedulers_partition_the_same_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = tmp.path().join("whole");
+    ok(generate(&whole, &[]).output().unwrap());
+    let split = tmp.path().join("split");
+    ok(generate(&split, &["--shard-index", "0", "--num-shards", "2"]).output().unwrap());
+    assert_eq!(shard_bytes(&split).len(), 2, "worker 0 of 2 writes shard 0 only");
+    ok(generate(&split, &[]).env("SLURM_ARRAY_TASK_ID", "2").env("SLURM_ARRAY_TASK_MIN", "1").env("SLURM_ARRAY_TASK_COUNT", "2").output().unwrap());
+    assert_eq!(shard_bytes(&split), shard_bytes(&whole));
+    let k8s = tmp.path().join("k8s");
+    ok(generate(&k8s, &["--num-shards", "2"]).env("JOB_COMPLETION_INDEX", "1").output().unwrap());
+    ok(generate(&k8s, &[]).env("OMPI_COMM_WORLD_RANK", "0").env("OMPI_COMM_WORLD_SIZE", "2").output().unwrap());
+    assert_eq!(shard_bytes(&k8s), shard_bytes(&whole));
+}
+
+#[test]
+fn inspect_lists_objects_and_writes_a_contact_sheet() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("d");
+    ok(generate(&data, &["--mode", "full"]).output().unwrap());
+    let sheet = tmp.path().join("sheet.png");
+    let mut cmd = bin();
+    cmd.args(["inspect"]).arg(data.join("shard-000000.tar")).arg("--out").arg(&sheet);
+    let text = ok(cmd.output().unwrap());
+    assert!(text.contains("2 objects, 6 views"), "{text}");
+    assert!(text.contains("procedural:"), "{text}");
+    let img = image::open(&sheet).unwrap();
+    assert!(img.width() > 3 * 3 * 100 && img.height() > 2 * 100);
+}
+
+#[test]
+fn bad_input_gives_clear_errors_not_panics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("bad.toml");
+    std::fs::write(&cfg, "[generate]\nviews = 3\nobjcts = 2\n").unwrap();
+    let out = bin().args(["generate", "--config"]).arg(&cfg).arg("--out").arg(tmp.path().join("o")).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("bad.toml") && err.contains("objcts"), "{err}");
+    // A truncated shard: inspect fails with the file named, exit code 1 (a panic would be 101).
+    let data = tmp.path().join("d");
+    ok(generate(&data, &[]).output().unwrap());
+    let tar = data.join("shard-000000.tar");
+    let bytes = std::fs::read(&tar).unwrap();
+    std::fs::write(&tar, &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::remove_file(data.join("shard-000000.json")).unwrap();
+    let out = bin().arg("inspect").arg(&tar).arg("--out").arg(tmp.path().join("s.png")).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("shard-000000.tar"), "{err}");
+    // A missing mesh folder.
+    let out = generate(&tmp.path().join("m"), &["--meshes", "/nonexistent/meshes"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/meshes"));
+}
+
+#[test]
+fn render_writes_depth_matching_the_analytic_cube() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A cube of side 2 (units: whatever the mesh says), face z = -1 towards the camera at distance 4.
+    let obj = tmp.path().join("cube.obj");
+    let v: String = (0..8).map(|i| format!("v {} {} {}\n", [-1, 1][i & 1], [-1, 1][(i >> 1) & 1], [-1, 1][(i >> 2) & 1])).collect();
+    let f = "f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n";
+    std::fs::write(&obj, format!("{v}{f}")).unwrap();
+    let cam = tmp.path().join("camera.json");
+    std::fs::write(&cam, r#"{"width": 64, "height": 48, "K": [[60, 0, 31.5], [0, 60, 23.7], [0, 0, 1]],
+        "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "t": [0, 0, 5]}"#).unwrap();
+    let out = tmp.path().join("r");
+    let mut cmd = bin();
+    cmd.args(["render", "--mesh"]).arg(&obj).arg("--camera").arg(&cam).arg("--out").arg(&out);
+    ok(cmd.output().unwrap());
+    for f in ["color.png", "mask.png", "depth.png", "depth.npy", "camera.json"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let npy = std::fs::read(out.join("depth.npy")).unwrap();
+    let header = u16::from_le_bytes([npy[8], npy[9]]) as usize;
+    let depth: Vec<f32> = npy[10 + header..].chunks(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+    assert_eq!(depth.len(), 64 * 48);
+    assert!((depth[24 * 64 + 32] - 4.0).abs() < 1e-4, "{}", depth[24 * 64 + 32]);
+    assert_eq!(depth[0], 0.0);
+    let mask = image::open(out.join("mask.png")).unwrap().to_luma8();
+    // The face spans x in [31.5 - 15, 31.5 + 15): pixel centres 17..=45 are inside.
+    assert_eq!(mask.get_pixel(17, 24).0[0], 255);
+    assert_eq!(mask.get_pixel(16, 24).0[0], 0);
+    assert_eq!(mask.get_pixel(46, 24).0[0], 0);
+}
