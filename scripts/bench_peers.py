@@ -246,7 +246,7 @@ class MitsubaPeer:
 
         mi.set_variant(variant)
         dr.set_thread_count(threads)
-        self.mi, self.dr, self.np, self.scene = mi, dr, np, scene
+        self.mi, self.np, self.scene = mi, np, scene
         self._tmp = tempfile.TemporaryDirectory(prefix="bench_peers_")
         shape = self._load_shape(mesh)
         counts = sorted({len(v["lights"]) for v in scene["views"]})

@@ -219,7 +219,8 @@ impl GenerateConfig {
 
     /// Parses config text; `path` names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<GenerateConfig, ConfigError> {
-        let file: ConfigFile = toml::from_str(text).map_err(|source| ConfigError::Parse { path: path.into(), source })?;
+        let file: ConfigFile =
+            toml::from_str(text).map_err(|source| ConfigError::Parse { path: path.into(), source })?;
         file.generate.validate(path)?;
         Ok(file.generate)
     }

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use latentfusion_core::shard::{self, EncodedView, ShardError, ShardWriter, encode_view};
 use latentfusion_core::fsutil::write_atomic;
+use latentfusion_core::shard::{self, EncodedView, ShardError, ShardWriter, encode_view};
 use latentfusion_core::{View, seed};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -104,7 +104,9 @@ impl Job {
             Some(root) => {
                 let meshes = discover_meshes(root)?;
                 if meshes.is_empty() {
-                    return Err(MeshError::Empty { path: root.clone(), reason: "no mesh files in the folder".into() }.into());
+                    return Err(
+                        MeshError::Empty { path: root.clone(), reason: "no mesh files in the folder".into() }.into()
+                    );
                 }
                 Source::Folder { root: root.clone(), meshes }
             }
@@ -156,8 +158,10 @@ impl Job {
             return ProgressBar::hidden();
         }
         let bar = ProgressBar::new(views);
-        let style = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} views  {per_sec}  ETA {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        let style = ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} views  {per_sec}  ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
         bar.set_style(style);
         bar
     }
@@ -215,7 +219,13 @@ impl Job {
             let pose = sample_pose(&self.cfg, diameter / 2.0, &mut vrng);
             let lights = sample_lights(&self.cfg, pose.translation, &mut vrng);
             let camera = view_camera(&self.cfg, pose);
-            let (view, n) = render_counted(&object, &camera, &lights, &settings, seed::derive(shard_seed, &[g as u64, 2, v as u64]));
+            let (view, n) = render_counted(
+                &object,
+                &camera,
+                &lights,
+                &settings,
+                seed::derive(shard_seed, &[g as u64, 2, v as u64]),
+            );
             *rays += n;
             views.push(view);
             view_lights.push(json!({ "lights": lights }));
@@ -223,7 +233,8 @@ impl Job {
         }
         let full = self.cfg.camera.intrinsics();
         let full_frame = (self.cfg.mode == Mode::Crop).then_some(&full);
-        let encoded: Result<Vec<EncodedView>, ShardError> = views.par_iter().map(|v| encode_view(v, full_frame)).collect();
+        let encoded: Result<Vec<EncodedView>, ShardError> =
+            views.par_iter().map(|v| encode_view(v, full_frame)).collect();
         let encoded = encoded.map_err(|e| fail(e.to_string()))?;
         let object_json = json!({
             "key": key,
@@ -249,7 +260,11 @@ impl Job {
             Source::Folder { root, meshes } => {
                 let path = &meshes[g % meshes.len()];
                 let source = path.display().to_string();
-                let mesh = load_mesh(path).map_err(|e| Failure { object: g, source: source.clone(), reason: e.to_string() })?;
+                let mesh = load_mesh(path).map_err(|e| Failure {
+                    object: g,
+                    source: source.clone(),
+                    reason: e.to_string(),
+                })?;
                 Ok((format!("{g:06}-{}", mesh_id(root, path)), source, mesh))
             }
         }

@@ -22,7 +22,12 @@ fn uniform3(rng: &mut impl Rng, range: [f32; 2]) -> Vec3 {
 }
 
 /// One random material per mesh slot: a texture with probability p_texture, else a uniform colour.
-pub fn sample_materials(cfg: &GenerateConfig, slots: usize, textures: &TextureLibrary, rng: &mut impl Rng) -> Vec<Material> {
+pub fn sample_materials(
+    cfg: &GenerateConfig,
+    slots: usize,
+    textures: &TextureLibrary,
+    rng: &mut impl Rng,
+) -> Vec<Material> {
     (0..slots.max(1)).map(|_| sample_material(cfg, textures, rng)).collect()
 }
 
@@ -64,7 +69,11 @@ pub fn sample_pose(cfg: &GenerateConfig, radius: f32, rng: &mut impl Rng) -> Rig
     let q = random_rotation(rng);
     let mut t = Vec3::ZERO;
     for _ in 0..100 {
-        t = Vec3::new(uniform(rng, cfg.translation_x), uniform(rng, cfg.translation_y), uniform(rng, cfg.translation_z));
+        t = Vec3::new(
+            uniform(rng, cfg.translation_x),
+            uniform(rng, cfg.translation_y),
+            uniform(rng, cfg.translation_z),
+        );
         if sphere_in_frame(&k, t, radius) {
             return Rigid::from_quat(q, t);
         }
@@ -141,10 +150,13 @@ mod tests {
         let center = Vec3::new(0.1, 0.0, 2.0);
         for _ in 0..100 {
             let lights = sample_lights(&cfg, center, &mut rng);
-            let points: Vec<_> = lights.iter().filter_map(|l| match l {
-                Light::Point { position, intensity } => Some((Vec3::from(*position), Vec3::from(*intensity))),
-                Light::Ambient { .. } => None,
-            }).collect();
+            let points: Vec<_> = lights
+                .iter()
+                .filter_map(|l| match l {
+                    Light::Point { position, intensity } => Some((Vec3::from(*position), Vec3::from(*intensity))),
+                    Light::Ambient { .. } => None,
+                })
+                .collect();
             assert!((3..=8).contains(&points.len()));
             for (p, i) in points {
                 let d = p.distance(center);

@@ -36,14 +36,18 @@ impl Worker {
     ) -> Result<Worker, WorkerError> {
         let parse = |name: &str| -> Result<Option<usize>, WorkerError> {
             env(name)
-                .map(|v| v.trim().parse().map_err(|_| WorkerError(format!("{name}={v:?} is not a non-negative integer"))))
+                .map(|v| {
+                    v.trim().parse().map_err(|_| WorkerError(format!("{name}={v:?} is not a non-negative integer")))
+                })
                 .transpose()
         };
         let (mut from_env_index, mut from_env_count, mut source) = (None, None, "flags");
         for (index_var, count_var) in SCHEDULER_VARIABLES {
             if let Some(i) = parse(index_var)? {
                 let min = if index_var.starts_with("SLURM") { parse("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0) } else { 0 };
-                from_env_index = Some(i.checked_sub(min).ok_or_else(|| WorkerError(format!("{index_var} below SLURM_ARRAY_TASK_MIN")))?);
+                from_env_index = Some(
+                    i.checked_sub(min).ok_or_else(|| WorkerError(format!("{index_var} below SLURM_ARRAY_TASK_MIN")))?,
+                );
                 from_env_count = if count_var.is_empty() { None } else { parse(count_var)? };
                 source = index_var;
                 break;
@@ -54,10 +58,14 @@ impl Worker {
         let count = match (count, from_env_index) {
             (Some(c), _) => c,
             (None, None) => 1,
-            (None, Some(_)) => return Err(WorkerError(format!("{source} is set but the number of workers is not: pass --num-shards"))),
+            (None, Some(_)) => {
+                return Err(WorkerError(format!("{source} is set but the number of workers is not: pass --num-shards")));
+            }
         };
         if count == 0 || index >= count {
-            return Err(WorkerError(format!("shard index {index} (from {source}) is not below the number of workers {count}")));
+            return Err(WorkerError(format!(
+                "shard index {index} (from {source}) is not below the number of workers {count}"
+            )));
         }
         Ok(Worker { index, count })
     }
@@ -93,7 +101,12 @@ mod tests {
     #[test]
     fn bad_assignments_are_errors() {
         assert!(Worker::resolve(Some(3), Some(3), env(&[])).is_err());
-        assert!(Worker::resolve(None, None, env(&[("OMPI_COMM_WORLD_RANK", "x")])).unwrap_err().to_string().contains("OMPI_COMM_WORLD_RANK"));
+        assert!(
+            Worker::resolve(None, None, env(&[("OMPI_COMM_WORLD_RANK", "x")]))
+                .unwrap_err()
+                .to_string()
+                .contains("OMPI_COMM_WORLD_RANK")
+        );
     }
 
     #[test]

@@ -63,7 +63,14 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     });
     cfg.validate(&args.config)?;
     let worker = Worker::resolve(args.shard_index, args.num_shards, |k| std::env::var(k).ok())?;
-    tracing::info!(objects = cfg.objects, views = cfg.views, shards = cfg.num_shard_files(), worker = worker.index, workers = worker.count, "generating");
+    tracing::info!(
+        objects = cfg.objects,
+        views = cfg.views,
+        shards = cfg.num_shard_files(),
+        worker = worker.index,
+        workers = worker.count,
+        "generating"
+    );
     let job = Job::new(cfg, &args.out, worker, super::show_progress())?;
     let summary = job.run().with_context(|| format!("generating into {}", args.out.display()))?;
     println!(

@@ -49,7 +49,8 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     if let Some(out) = &args.out {
         let mut rows = Vec::new();
         for o in objects.iter().take(args.objects) {
-            let views: Vec<View> = (0..o.views.min(args.views)).map(|v| reader.read_view(&o.key, v)).collect::<Result<_, _>>()?;
+            let views: Vec<View> =
+                (0..o.views.min(args.views)).map(|v| reader.read_view(&o.key, v)).collect::<Result<_, _>>()?;
             rows.push(views);
         }
         let sheet = contact_sheet(&rows, args.cell);
@@ -67,7 +68,11 @@ fn contact_sheet(rows: &[Vec<View>], cell_h: u32) -> RgbImage {
     let cell_w = (cell_h as f32 * aspect).round() as u32;
     let cols = rows.iter().map(Vec::len).max().unwrap_or(0) as u32 * 3;
     let gap = 2;
-    let mut sheet = RgbImage::from_pixel(cols.max(1) * (cell_w + gap), rows.len().max(1) as u32 * (cell_h + gap), Rgb([32, 32, 32]));
+    let mut sheet = RgbImage::from_pixel(
+        cols.max(1) * (cell_w + gap),
+        rows.len().max(1) as u32 * (cell_h + gap),
+        Rgb([32, 32, 32]),
+    );
     for (r, views) in rows.iter().enumerate() {
         for (c, view) in views.iter().enumerate() {
             let cells = [view.color.clone(), depth_colormap(view), gray_to_rgb(&view.mask)];

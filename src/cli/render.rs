@@ -63,7 +63,14 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let settings = RenderSettings { spp: args.spp.max(1), bounces: args.bounces, shadows: true };
     let view = render(&object, &camera, &lights, &settings, seed::derive(args.seed, &[1]));
     write_outputs(&view, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
-    println!("{}: {} pixels of {} covered; depth {:.4} to {:.4}", args.out.display(), view.mask_area(), view.mask.len(), min_depth(&view), view.max_depth());
+    println!(
+        "{}: {} pixels of {} covered; depth {:.4} to {:.4}",
+        args.out.display(),
+        view.mask_area(),
+        view.mask.len(),
+        min_depth(&view),
+        view.max_depth()
+    );
     Ok(())
 }
 
@@ -73,7 +80,12 @@ fn min_depth(view: &View) -> f32 {
 
 fn write_outputs(view: &View, out: &Path) -> anyhow::Result<()> {
     let encoded = encode_view(view, None)?;
-    for (name, part) in [("camera.json", ViewPart::Camera), ("color.png", ViewPart::Color), ("depth.png", ViewPart::Depth), ("mask.png", ViewPart::Mask)] {
+    for (name, part) in [
+        ("camera.json", ViewPart::Camera),
+        ("color.png", ViewPart::Color),
+        ("depth.png", ViewPart::Depth),
+        ("mask.png", ViewPart::Mask),
+    ] {
         write_atomic(&out.join(name), encoded.bytes(part))?;
     }
     write_atomic(&out.join("depth.npy"), &npy_f32(view.depth.as_raw(), view.depth.height(), view.depth.width()))?;

@@ -167,7 +167,7 @@ fn remove_if_present(path: &Path) -> Result<(), ShardError> {
 fn write_atomically(path: &Path, index: &ShardIndex) -> Result<(), ShardError> {
     let tmp = tmp_path(path);
     let io = |e| ShardError::io(&tmp, e);
-    let mut bytes = serde_json::to_vec_pretty(index).map_err(|source| ShardError::Json {
+    let mut bytes = serde_json::to_vec(index).map_err(|source| ShardError::Json {
         path: tmp.display().to_string(),
         member: "index".into(),
         source,

@@ -91,7 +91,8 @@ fn primitive_mesh(p: &Primitive, buffers: &[BufferData], world: Mat4, slot: u32)
         .read_normals()
         .map_or_else(Vec::new, |it| it.map(|n| (normal_from_object * Vec3::from(n)).normalize_or_zero()).collect());
     // glTF's v runs top-down; the mesh type (and Texture::sample) use OBJ's bottom-up v.
-    let uvs = reader.read_tex_coords(0).map_or_else(Vec::new, |t| t.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect());
+    let uvs =
+        reader.read_tex_coords(0).map_or_else(Vec::new, |t| t.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect());
     let indices: Vec<u32> = match reader.read_indices() {
         Some(i) => i.into_u32().collect(),
         None => (0..positions.len() as u32).collect(),

@@ -14,7 +14,11 @@ use crate::mesh::TriMesh;
 pub(crate) fn assembly(rng: &mut impl Rng) -> TriMesh {
     let symmetric = rng.random_bool(0.6);
     let count = if symmetric { 1 + 2 * rng.random_range(1..=3) } else { rng.random_range(3..=8) };
-    let turn = if symmetric { Quat::from_rotation_x(rng.random_range(0.0..std::f32::consts::TAU)) } else { random_rotation(rng) };
+    let turn = if symmetric {
+        Quat::from_rotation_x(rng.random_range(0.0..std::f32::consts::TAU))
+    } else {
+        random_rotation(rng)
+    };
     let mut parts = vec![transformed(random_part(rng, symmetric), Affine3A::from_quat(turn))];
     while parts.len() < count {
         let parent = &parts[rng.random_range(0..parts.len())];
@@ -58,16 +62,19 @@ fn random_part(rng: &mut impl Rng, symmetric: bool) -> TriMesh {
         }
     };
     let b = m.bounds();
-    transformed(m, Affine3A::from_scale(Vec3::splat(1.0 / b.max.distance(b.min))) * Affine3A::from_translation(-b.center()))
+    transformed(
+        m,
+        Affine3A::from_scale(Vec3::splat(1.0 / b.max.distance(b.min))) * Affine3A::from_translation(-b.center()),
+    )
 }
 
 /// A random vertex of `m` and its normal; with `symmetric`, the one farthest from x = 0 out of a
 /// few draws, reflected to the +x side (its mirror image is on the mirrored twin).
 fn surface_point(rng: &mut impl Rng, m: &TriMesh, symmetric: bool) -> (Vec3, Vec3) {
     let draws = if symmetric { 8 } else { 1 };
-    let pick = (0..draws).map(|_| rng.random_range(0..m.positions.len())).max_by(|&i, &j| {
-        m.positions[i].x.abs().total_cmp(&m.positions[j].x.abs())
-    });
+    let pick = (0..draws)
+        .map(|_| rng.random_range(0..m.positions.len()))
+        .max_by(|&i, &j| m.positions[i].x.abs().total_cmp(&m.positions[j].x.abs()));
     let i = pick.unwrap_or(0);
     let (p, n) = (m.positions[i], m.normals[i]);
     if symmetric && p.x < 0.0 { (p * Vec3::new(-1.0, 1.0, 1.0), n * Vec3::new(-1.0, 1.0, 1.0)) } else { (p, n) }
@@ -80,6 +87,7 @@ fn attached(rng: &mut impl Rng, child: TriMesh, size: f32, p: Vec3, n: Vec3) -> 
     let (q, m) = (child.positions[i] * size, child.normals[i]);
     let turn = Quat::from_axis_angle(n, rng.random_range(0.0..std::f32::consts::TAU)) * Quat::from_rotation_arc(-m, n);
     let sink = rng.random_range(0.03..0.1) * size;
-    let place = Affine3A::from_rotation_translation(turn, p - n * sink - turn * q) * Affine3A::from_scale(Vec3::splat(size));
+    let place =
+        Affine3A::from_rotation_translation(turn, p - n * sink - turn * q) * Affine3A::from_scale(Vec3::splat(size));
     transformed(child, place)
 }

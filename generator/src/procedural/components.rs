@@ -20,7 +20,7 @@ const FLAT_STEPS: usize = 6;
 /// Rows along a frustum's side.
 const FRUSTUM_ROWS: usize = 6;
 /// Segments around a torus tube.
-const TUBE_STEPS: usize = 20;
+const TUBE_STEPS: usize = 24;
 /// Rows from pole to pole of a superquadric.
 const LATITUDES: usize = 24;
 
@@ -109,16 +109,18 @@ fn superquadric_mesh(radii: Vec3, e1: f32, e2: f32) -> TriMesh {
         })],
         true,
     );
-    let profile = vec![(0..=LATITUDES)
-        .map(|j| match j {
-            0 => Vec2::new(0.0, -radii.y),
-            _ if j == LATITUDES => Vec2::new(0.0, radii.y),
-            _ => {
-                let (s, c) = (FRAC_PI_2 * (2.0 * j as f32 / LATITUDES as f32 - 1.0)).sin_cos();
-                Vec2::new(signed_pow(c, e1), radii.y * signed_pow(s, e1))
-            }
-        })
-        .collect()];
+    let profile = vec![
+        (0..=LATITUDES)
+            .map(|j| match j {
+                0 => Vec2::new(0.0, -radii.y),
+                _ if j == LATITUDES => Vec2::new(0.0, radii.y),
+                _ => {
+                    let (s, c) = (FRAC_PI_2 * (2.0 * j as f32 / LATITUDES as f32 - 1.0)).sin_cos();
+                    Vec2::new(signed_pow(c, e1), radii.y * signed_pow(s, e1))
+                }
+            })
+            .collect(),
+    ];
     sweep(&outline, &profile)
 }
 
@@ -154,7 +156,10 @@ pub fn torus_arc(major: f32, minor: f32, angle: f32) -> TriMesh {
         if flip {
             rim.reverse();
         }
-        let rows = vec![vec![sweep_point(o, Vec2::new(major, 0.0)); rim.len()], rim.iter().map(|&q| sweep_point(o, q)).collect()];
+        let rows = vec![
+            vec![sweep_point(o, Vec2::new(major, 0.0)); rim.len()],
+            rim.iter().map(|&q| sweep_point(o, q)).collect(),
+        ];
         smoothed(grid(&rows, &arc_params(&ring)[0], &[0.0, 1.0]))
     };
     let caps = [cap(path[0][0], true), cap(path[0][steps], false)];
@@ -192,13 +197,20 @@ mod tests {
 
     use super::*;
     use crate::procedural::tests::{assert_watertight, assert_well_formed, signed_volume};
-    use rand::SeedableRng;
+    use rand::{Rng, SeedableRng};
 
-    /// Asserts a closed, outward, well-formed part whose volume is `expected` within `tol`.
-    fn check(m: &TriMesh, what: &str, expected: f64, tol: f64) {
+    /// Asserts a well-formed, watertight, outward part; returns its volume.
+    fn closed(m: &TriMesh, what: &str) -> f64 {
         assert_well_formed(m, what);
         assert_watertight(m, what);
         let v = signed_volume(m);
+        assert!(v > 0.0, "{what}: inward (volume {v})");
+        v
+    }
+
+    /// Asserts a closed, outward part whose volume is `expected` within the relative `tol`.
+    fn check(m: &TriMesh, what: &str, expected: f64, tol: f64) {
+        let v = closed(m, what);
         assert!((v / expected - 1.0).abs() < tol, "{what}: volume {v}, expected {expected}");
     }
 
@@ -239,13 +251,12 @@ mod tests {
         for i in 0..12 {
             let radii = Vec3::new(0.5, 0.7, 0.3);
             let sq = superquadric(radii, rng.random_range(0.2..2.5), rng.random_range(0.2..2.5));
-            assert_well_formed(&sq, "superquadric");
-            assert_watertight(&sq, "superquadric");
-            assert!(signed_volume(&sq) > 0.0 && signed_volume(&sq) < 8.0 * 0.105, "superquadric {i}");
-            let l = lathe(&profile::random_lathe(&mut rng));
-            check(&l, "random lathe", signed_volume(&l).abs(), 1e-9);
-            let e = extrusion(&profile::random_outline(&mut rng), 0.5, if i % 2 == 0 { 0.2 } else { 0.0 });
-            check(&e, "extrusion", signed_volume(&e).abs(), 1e-9);
+            assert!(closed(&sq, "superquadric") < 8.0 * 0.105, "superquadric {i} exceeds its box");
+            closed(&lathe(&profile::random_lathe(&mut rng)), "random lathe");
+            closed(
+                &extrusion(&profile::random_outline(&mut rng), 0.5, if i % 2 == 0 { 0.2 } else { 0.0 }),
+                "extrusion",
+            );
         }
     }
 
@@ -262,13 +273,14 @@ mod tests {
 
     #[test]
     fn parts_carry_one_slot_named_after_their_kind() {
-        let names: Vec<String> = [rounded_box(Vec3::ONE, 0.2), cylinder(1.0, 1.0), frustum(1.0, 0.5, 1.0), torus(1.0, 0.2)]
-            .iter()
-            .map(|m| {
-                assert!(m.slots.iter().all(|&s| s == 0) && m.materials.len() == 1);
-                m.materials[0].name.clone()
-            })
-            .collect();
+        let names: Vec<String> =
+            [rounded_box(Vec3::ONE, 0.2), cylinder(1.0, 1.0), frustum(1.0, 0.5, 1.0), torus(1.0, 0.2)]
+                .iter()
+                .map(|m| {
+                    assert!(m.slots.iter().all(|&s| s == 0) && m.materials.len() == 1);
+                    m.materials[0].name.clone()
+                })
+                .collect();
         assert_eq!(names, ["box", "cylinder", "cone", "torus"]);
     }
 }

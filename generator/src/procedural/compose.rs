@@ -94,7 +94,8 @@ fn chair_back(rng: &mut impl Rng, seat: Vec3, seat_y: f32) -> TriMesh {
 
 /// Right (+x) arm: a rest along z on a front post standing on the seat.
 fn chair_arm(rng: &mut impl Rng, seat: Vec3, seat_y: f32) -> TriMesh {
-    let (r, rise, front) = (rng.random_range(0.012..0.025), rng.random_range(0.15..0.25), seat.z * rng.random_range(0.6..0.95));
+    let (r, rise, front) =
+        (rng.random_range(0.012..0.025), rng.random_range(0.15..0.25), seat.z * rng.random_range(0.6..0.95));
     let (x, y) = (seat.x - r, seat_y + seat.y + rise);
     let style = Bar::random(rng);
     let rest = style.between(Vec3::new(x, y, -seat.z), Vec3::new(x, y, front + r), r);
@@ -114,7 +115,10 @@ pub(crate) fn table(rng: &mut impl Rng) -> TriMesh {
             let top = rounded_box(Vec3::new(hx, t / 2.0, hz), rng.random_range(0.1..1.0) * t / 2.0);
             let inset = rng.random_range(0.03..0.1);
             let corners = [(1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0)];
-            (at(top, Vec3::Y * (h - t / 2.0)), corners.map(|(sx, sz)| Vec2::new(sx * (hx - inset), sz * (hz - inset))).to_vec())
+            (
+                at(top, Vec3::Y * (h - t / 2.0)),
+                corners.map(|(sx, sz)| Vec2::new(sx * (hx - inset), sz * (hz - inset))).to_vec(),
+            )
         }
         1 => {
             let r = rng.random_range(0.3..0.6);
@@ -125,7 +129,10 @@ pub(crate) fn table(rng: &mut impl Rng) -> TriMesh {
         _ => {
             let outline = profile::blob(rng);
             let top = transformed(extrusion(&outline, t, 0.1), Affine3A::from_scale(Vec3::new(hx, 1.0, hz)));
-            (at(top, Vec3::Y * (h - t)), [0.0, 0.25, 0.5, 0.75].map(|f| 0.35 * Vec2::from_angle(TAU * f) * Vec2::new(hx, hz)).to_vec())
+            (
+                at(top, Vec3::Y * (h - t)),
+                [0.0, 0.25, 0.5, 0.75].map(|f| 0.35 * Vec2::from_angle(TAU * f) * Vec2::new(hx, hz)).to_vec(),
+            )
         }
     };
     let support = if rng.random_bool(0.6) {
@@ -162,7 +169,8 @@ pub(crate) fn mug(rng: &mut impl Rng) -> TriMesh {
     let (taper, bulge) = (rng.random_range(-0.15..0.2), rng.random_range(-0.05..0.1));
     let radius = move |t: f32| r0 * (1.0 + taper * t + bulge * (PI * t).sin());
     let body = lathe(&profile::shell(radius, h, wall));
-    let (theta, yc, span) = (rng.random_range(1.75f32..2.3), h * rng.random_range(0.45..0.55), h * rng.random_range(0.25..0.35));
+    let (theta, yc, span) =
+        (rng.random_range(1.75f32..2.3), h * rng.random_range(0.45..0.55), h * rng.random_range(0.25..0.35));
     let major = span / theta.sin();
     let wall_x = radius((yc - span) / h).min(radius((yc + span) / h)) - wall / 2.0;
     let handle = torus_arc(major, rng.random_range(0.025..0.05), 2.0 * theta);
@@ -174,7 +182,8 @@ pub(crate) fn mug(rng: &mut impl Rng) -> TriMesh {
 /// Bottle: lathed body with a shoulder, a cylindrical neck (optional lip ring) and a cap.
 pub(crate) fn bottle(rng: &mut impl Rng) -> TriMesh {
     let (rb, hb) = (rng.random_range(0.1..0.22), rng.random_range(0.45..0.85));
-    let (rn, shoulder, power) = (rb * rng.random_range(0.25..0.5), rng.random_range(0.55..0.85), rng.random_range(0.5..2.0));
+    let (rn, shoulder, power) =
+        (rb * rng.random_range(0.25..0.5), rng.random_range(0.55..0.85), rng.random_range(0.5..2.0));
     let wave = Wave::random(rng, 2..5, 0.85, 1.1);
     let radius = move |t: f32| {
         let body = rb * wave.at(t / shoulder);
@@ -182,7 +191,8 @@ pub(crate) fn bottle(rng: &mut impl Rng) -> TriMesh {
         body + (rn - body) * s * s * (3.0 - 2.0 * s)
     };
     let neck_top = hb + rng.random_range(0.06..0.25);
-    let mut parts = vec![lathe(&profile::solid(radius, hb)), at(cylinder(0.97 * rn, neck_top - hb + 0.02), Vec3::Y * (hb - 0.02))];
+    let mut parts =
+        vec![lathe(&profile::solid(radius, hb)), at(cylinder(0.97 * rn, neck_top - hb + 0.02), Vec3::Y * (hb - 0.02))];
     if rng.random_bool(0.5) {
         parts.push(at(torus(0.97 * rn, 0.15 * rn), Vec3::Y * (neck_top - 0.3 * rn)));
     }
@@ -243,13 +253,14 @@ fn shade(rng: &mut impl Rng, pr: f32) -> TriMesh {
     merge(parts)
 }
 
-/// Tool along +y: a hammer, a screwdriver or a spatula.
+/// Tool along +y, about one unit long: a hammer, a screwdriver or a spatula.
 pub(crate) fn tool(rng: &mut impl Rng) -> TriMesh {
-    match rng.random_range(0..3) {
+    let tool = match rng.random_range(0..3) {
         0 => hammer(rng),
         1 => screwdriver(rng),
         _ => spatula(rng),
-    }
+    };
+    transformed(tool, Affine3A::from_scale(Vec3::splat(2.0)))
 }
 
 /// Lathed grip of `len` and mean radius `r`, from y = 0 up.
@@ -261,8 +272,11 @@ fn grip(rng: &mut impl Rng, len: f32, r: f32) -> TriMesh {
 /// Hammer: handle with a box or cylinder head across its top, optionally a tapered peen.
 fn hammer(rng: &mut impl Rng) -> TriMesh {
     let (len, r) = (rng.random_range(0.3..0.45), rng.random_range(0.015..0.03));
-    let handle =
-        if rng.random_bool(0.7) { grip(rng, len, r) } else { at(rounded_box(Vec3::new(1.3 * r, len / 2.0, r), 0.6 * r), Vec3::Y * len / 2.0) };
+    let handle = if rng.random_bool(0.7) {
+        grip(rng, len, r)
+    } else {
+        at(rounded_box(Vec3::new(1.3 * r, len / 2.0, r), 0.6 * r), Vec3::Y * len / 2.0)
+    };
     let (half, a) = (rng.random_range(0.06..0.13), rng.random_range(0.02..0.045));
     let centre = Vec3::new(half * rng.random_range(-0.3..0.3), len - 0.5 * a, 0.0);
     let head = if rng.random_bool(0.6) {
@@ -300,13 +314,21 @@ fn screwdriver(rng: &mut impl Rng) -> TriMesh {
 /// Spatula: grip, neck and a thin bevelled blade of random outline centred on the neck's end.
 fn spatula(rng: &mut impl Rng) -> TriMesh {
     let (len, r) = (rng.random_range(0.25..0.4), rng.random_range(0.012..0.025));
-    let (neck, bw, bl, th) =
-        (rng.random_range(0.05..0.15), rng.random_range(0.04..0.09), rng.random_range(0.05..0.12), rng.random_range(0.006..0.015));
+    let (neck, bw, bl, th) = (
+        rng.random_range(0.05..0.15),
+        rng.random_range(0.05..0.11),
+        rng.random_range(0.07..0.15),
+        rng.random_range(0.006..0.015),
+    );
     let end = Vec3::Y * (len + neck);
     let outline = profile::random_outline(rng);
     let blade = extrusion(&outline, th, rng.random_range(0.0..0.2));
     let place = Affine3A::from_translation(end - Vec3::Z * (th / 2.0))
         * Affine3A::from_rotation_x(FRAC_PI_2)
         * Affine3A::from_scale(Vec3::new(bw, 1.0, bl));
-    merge([grip(rng, len, r), Bar::Round.between(Vec3::Y * (len - 0.02), end, 0.4 * r), transformed(blade, place)])
+    merge([
+        grip(rng, len, r),
+        Bar::Round.between(Vec3::Y * (len - 0.02), end, (0.4 * r).min(0.45 * th)),
+        transformed(blade, place),
+    ])
 }

@@ -96,7 +96,8 @@ pub(crate) fn sweep(outline: &Runs, profile: &Runs) -> TriMesh {
     let mut pieces = Vec::new();
     for (prun, v) in profile.iter().zip(&vs) {
         for (orun, u) in outline.iter().zip(&us) {
-            let rows: Vec<Vec<Vec3>> = prun.iter().map(|&q| orun.iter().map(|&o| sweep_point(o, q)).collect()).collect();
+            let rows: Vec<Vec<Vec3>> =
+                prun.iter().map(|&q| orun.iter().map(|&o| sweep_point(o, q)).collect()).collect();
             pieces.push(smoothed(grid(&rows, u, v)));
         }
     }

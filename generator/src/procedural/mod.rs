@@ -37,8 +37,15 @@ pub enum Category {
 
 impl Category {
     /// Every category, in declaration order.
-    pub const ALL: [Category; 7] =
-        [Category::Chair, Category::Table, Category::Mug, Category::Bottle, Category::Lamp, Category::Tool, Category::Assembly];
+    pub const ALL: [Category; 7] = [
+        Category::Chair,
+        Category::Table,
+        Category::Mug,
+        Category::Bottle,
+        Category::Lamp,
+        Category::Tool,
+        Category::Assembly,
+    ];
 
     /// Lower-case name, e.g. for object ids.
     pub fn name(self) -> &'static str {

@@ -64,7 +64,10 @@ impl Wave {
         let f = x - i as f32;
         let (p0, p1, p2, p3) = (c[i.saturating_sub(1)], c[i], c[i + 1], c[(i + 2).min(c.len() - 1)]);
         let (f2, f3) = (f * f, f * f * f);
-        0.5 * (2.0 * p1 + (p2 - p0) * f + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * f2 + (3.0 * p1 - p0 - 3.0 * p2 + p3) * f3)
+        0.5 * (2.0 * p1
+            + (p2 - p0) * f
+            + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * f2
+            + (3.0 * p1 - p0 - 3.0 * p2 + p3) * f3)
     }
 }
 

@@ -39,13 +39,19 @@ fn component(m: &TriMesh, slot: u32) -> TriMesh {
 }
 
 /// Asserts what every procedural mesh must satisfy: nothing dropped by validation, unit normals and
-/// UVs on every vertex, one material per slot.
+/// UVs on every vertex that agree with the winding (all but 1% of faces), one material per slot.
 pub(super) fn assert_well_formed(m: &TriMesh, what: &str) {
     let v = m.clone().validated(what).expect(what);
     assert_eq!(v.triangles.len(), m.triangles.len(), "{what}: validation dropped faces");
     assert_eq!(v.normals.len(), v.positions.len(), "{what}: normals");
     assert_eq!(v.uvs.len(), v.positions.len(), "{what}: uvs");
     assert!(v.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-4), "{what}: normal not unit");
+    let facing = |&[a, b, c]: &[u32; 3]| {
+        let [pa, pb, pc] = [a, b, c].map(|i| v.positions[i as usize]);
+        (pb - pa).cross(pc - pa).dot(v.normals[a as usize] + v.normals[b as usize] + v.normals[c as usize]) > 0.0
+    };
+    let against = v.triangles.iter().filter(|t| !facing(t)).count();
+    assert!(against * 100 <= v.triangles.len(), "{what}: {against} faces disagree with their vertex normals");
     assert_eq!(m.slots.len(), m.triangles.len());
     assert!(m.slots.iter().all(|&s| (s as usize) < m.materials.len()), "{what}: slot out of range");
 }

@@ -51,8 +51,9 @@ impl Shading {
 
 impl Object {
     /// Builds the BVH. `materials` must have one entry per mesh slot (extra slots reuse the last).
-    pub fn new(mesh: TriMesh, materials: Vec<Material>) -> Object {
+    pub fn new(mut mesh: TriMesh, materials: Vec<Material>) -> Object {
         assert!(!materials.is_empty(), "an object needs at least one material");
+        mesh.slots.resize(mesh.triangles.len(), 0);
         let accel = Accel::build(&mesh);
         let bounds = mesh.bounds();
         let epsilon = 1e-5 * (bounds.max - bounds.min).length().max(1e-6) + 1e-7 * bounds.max.abs().max_element();

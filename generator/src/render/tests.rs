@@ -11,16 +11,43 @@ use crate::mesh::TriMesh;
 fn icosphere(levels: u32) -> TriMesh {
     let t = (1.0 + 5f32.sqrt()) / 2.0;
     let mut p: Vec<Vec3> = [
-        [-1., t, 0.], [1., t, 0.], [-1., -t, 0.], [1., -t, 0.], [0., -1., t], [0., 1., t],
-        [0., -1., -t], [0., 1., -t], [t, 0., -1.], [t, 0., 1.], [-t, 0., -1.], [-t, 0., 1.],
+        [-1., t, 0.],
+        [1., t, 0.],
+        [-1., -t, 0.],
+        [1., -t, 0.],
+        [0., -1., t],
+        [0., 1., t],
+        [0., -1., -t],
+        [0., 1., -t],
+        [t, 0., -1.],
+        [t, 0., 1.],
+        [-t, 0., -1.],
+        [-t, 0., 1.],
     ]
     .iter()
     .map(|v| Vec3::from(*v).normalize())
     .collect();
     let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-        [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-        [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..levels {
         let mut mid = std::collections::HashMap::new();
@@ -43,15 +70,21 @@ fn icosphere(levels: u32) -> TriMesh {
 
 /// Axis-aligned cube [-h, h]³, 12 triangles.
 fn cube(h: f32) -> TriMesh {
-    let positions = (0..8).map(|i| Vec3::new(
-        if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h })).collect();
+    let positions = (0..8)
+        .map(|i| {
+            Vec3::new(if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h })
+        })
+        .collect();
     let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
     let triangles = quads.iter().flat_map(|[a, b, c, d]| [[*a, *b, *c], [*a, *c, *d]]).collect();
     TriMesh { positions, triangles, ..Default::default() }
 }
 
 fn camera(q: Quat, t: Vec3) -> Camera {
-    Camera::new(Intrinsics { width: 160, height: 120, fx: 150.0, fy: 151.0, cx: 78.36, cy: 61.54 }, Rigid::from_quat(q, t))
+    Camera::new(
+        Intrinsics { width: 160, height: 120, fx: 150.0, fy: 151.0, cx: 78.36, cy: 61.54 },
+        Rigid::from_quat(q, t),
+    )
 }
 
 fn gray() -> Vec<Material> {
@@ -59,49 +92,59 @@ fn gray() -> Vec<Material> {
 }
 
 /// Analytic ray-sphere and ray-box z-depths of the pixel-centre rays (object at camera-frame `t`).
-fn analytic_depth(cam: &Camera, x: u32, y: u32, hit: impl Fn(Vec3, Vec3) -> Option<f32>) -> Option<f32> {
+fn analytic_depth(cam: &Camera, x: u32, y: u32, hit: impl Fn(Vec3, Vec3) -> Option<(f32, f32)>) -> Option<(f32, f32)> {
     let d_cam = cam.intrinsics.ray_direction(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
     let inv = cam.camera_from_object.inverse();
     hit(inv.translation, inv.vector(d_cam))
 }
 
-fn sphere_hit(r: f32) -> impl Fn(Vec3, Vec3) -> Option<f32> {
+/// z-depth (the ray's z is 1) and cosine of incidence of the first hit.
+fn sphere_hit(r: f32) -> impl Fn(Vec3, Vec3) -> Option<(f32, f32)> {
     move |o, d| {
         let (a, b, c) = (d.dot(d), 2.0 * o.dot(d), o.dot(o) - r * r);
         let disc = b * b - 4.0 * a * c;
-        (disc >= 0.0).then(|| (-b - disc.sqrt()) / (2.0 * a))
+        (disc >= 0.0).then(|| {
+            let t = (-b - disc.sqrt()) / (2.0 * a);
+            (t, (o + t * d).normalize().dot(-d.normalize()))
+        })
     }
 }
 
-fn box_hit(h: f32) -> impl Fn(Vec3, Vec3) -> Option<f32> {
+/// Slab test; planar faces are exact, so the cosine is reported as 1.
+fn box_hit(h: f32) -> impl Fn(Vec3, Vec3) -> Option<(f32, f32)> {
     move |o, d| {
         let t0 = (Vec3::splat(-h) - o) / d;
         let t1 = (Vec3::splat(h) - o) / d;
         let (near, far) = (t0.min(t1).max_element(), t0.max(t1).min_element());
-        (near <= far && near > 0.0).then_some(near)
+        (near <= far && near > 0.0).then_some((near, 1.0))
     }
 }
 
-/// Depth within `tol` where both hit; mask disagreements only where the analytic silhouette passes
-/// within one pixel (some 8-neighbour is on the other side).
-fn check_against_analytic(view: &latentfusion_core::View, hit: impl Fn(Vec3, Vec3) -> Option<f32>, tol: f32) {
+/// Depth within `tol` where both hit and the surface is not grazing (cos > 0.3: a tessellated curved
+/// surface's depth error grows as sagitta / cos); mask disagreements only where the analytic
+/// silhouette passes within one pixel (some 8-neighbour is on the other side).
+fn check_against_analytic(view: &latentfusion_core::View, hit: impl Fn(Vec3, Vec3) -> Option<(f32, f32)>, tol: f32) {
     let cam = view.camera;
     let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);
-    let truth: Vec<Option<f32>> = (0..w * h).map(|i| analytic_depth(&cam, i % w, i / w, &hit)).collect();
+    let truth: Vec<Option<(f32, f32)>> = (0..w * h).map(|i| analytic_depth(&cam, i % w, i / w, &hit)).collect();
     let (mut mismatched, mut covered) = (0, 0);
     for y in 0..h {
         for x in 0..w {
             let rendered = view.mask.get_pixel(x, y).0[0] > 0;
             let expected = truth[(y * w + x) as usize];
             covered += expected.is_some() as usize;
-            if let (true, Some(z)) = (rendered, expected) {
+            if let (true, Some((z, cos))) = (rendered, expected) {
                 let err = (view.depth.get_pixel(x, y).0[0] - z).abs();
-                assert!(err <= tol, "depth error {err} at ({x}, {y})");
+                assert!(err <= tol || cos < 0.3, "depth error {err} at ({x}, {y})");
             } else if rendered != expected.is_some() {
                 mismatched += 1;
                 let near_edge = (-1i32..=1).flat_map(|dy| (-1i32..=1).map(move |dx| (dx, dy))).any(|(dx, dy)| {
                     let (nx, ny) = (x as i32 + dx, y as i32 + dy);
-                    nx >= 0 && ny >= 0 && nx < w as i32 && ny < h as i32 && truth[(ny as u32 * w + nx as u32) as usize].is_some() == rendered
+                    nx >= 0
+                        && ny >= 0
+                        && nx < w as i32
+                        && ny < h as i32
+                        && truth[(ny as u32 * w + nx as u32) as usize].is_some() == rendered
                 });
                 assert!(near_edge, "mask wrong away from the silhouette at ({x}, {y})");
             }
@@ -114,11 +157,18 @@ fn check_against_analytic(view: &latentfusion_core::View, hit: impl Fn(Vec3, Vec
 #[test]
 fn sphere_depth_and_silhouette_match_the_analytic_sphere() {
     let object = Object::new(icosphere(6), gray());
-    for (q, t) in [(Quat::IDENTITY, Vec3::new(0.0, 0.0, 2.5)), (Quat::from_rotation_x(0.7), Vec3::new(0.3, -0.2, 3.0))] {
+    for (q, t) in [(Quat::IDENTITY, Vec3::new(0.0, 0.0, 2.5)), (Quat::from_rotation_x(0.7), Vec3::new(0.3, -0.2, 3.0))]
+    {
         let cam = camera(q, t);
         let view = render(&object, &cam, &[], &RenderSettings::default(), 0);
         // Diameter 2: depth within 1e-4 · diameter (the tessellation's sagitta is ~3e-5 · r).
         check_against_analytic(&view, sphere_hit(1.0), 2e-4);
+        // Everywhere, grazing pixels included, the hit point lies on the tessellated sphere's shell.
+        for (x, y, z) in view.depth.enumerate_pixels().filter(|p| p.2.0[0] > 0.0).map(|(x, y, z)| (x, y, z.0[0])) {
+            let p_cam = cam.intrinsics.unproject(Vec2::new(x as f32 + 0.5, y as f32 + 0.5), z);
+            let radius = cam.camera_from_object.inverse().point(p_cam).length();
+            assert!((0.9999..=1.00001).contains(&radius), "hit off the sphere: radius {radius} at ({x}, {y})");
+        }
     }
 }
 
@@ -134,9 +184,13 @@ fn box_depth_and_silhouette_match_the_analytic_box() {
 fn direct_lighting_matches_the_formula_at_the_centre_pixel() {
     // Face z = -0.5 of the cube faces the camera head-on; a light at the camera centre.
     let object = Object::new(cube(0.5), gray());
-    let cam = Camera::new(Intrinsics { width: 41, height: 41, fx: 100.0, fy: 100.0, cx: 20.5, cy: 20.5 }, Rigid::from_quat(Quat::IDENTITY, Vec3::Z * 2.0));
+    let cam = Camera::new(
+        Intrinsics { width: 41, height: 41, fx: 100.0, fy: 100.0, cx: 20.5, cy: 20.5 },
+        Rigid::from_quat(Quat::IDENTITY, Vec3::Z * 2.0),
+    );
     let (intensity, ambient) = (Vec3::new(3.0, 2.0, 1.0), Vec3::splat(0.05));
-    let lights = [Light::Point { position: [0.0; 3], intensity: intensity.into() }, Light::Ambient { radiance: ambient.into() }];
+    let lights =
+        [Light::Point { position: [0.0; 3], intensity: intensity.into() }, Light::Ambient { radiance: ambient.into() }];
     let view = render(&object, &cam, &lights, &RenderSettings::default(), 0);
     let material = &object.materials[0];
     let up = Vec3::Z; // local frame: wo = wi = normal
@@ -165,15 +219,16 @@ fn shadows_block_point_lights_but_not_ambient() {
     let object = Object::new(mesh, vec![Material::plain(Vec3::splat(0.5)); 2]);
     let k = Intrinsics { width: 64, height: 64, fx: 40.0, fy: 40.0, cx: 32.0, cy: 32.0 };
     let cam = Camera::new(k, Rigid::from_quat(Quat::IDENTITY, Vec3::Z * 3.0));
-    let lights = [Light::Point { position: [1.0, 0.0, 0.0], intensity: [5.0; 3] }, Light::Ambient { radiance: [0.1; 3] }];
+    let lights =
+        [Light::Point { position: [1.0, 0.0, 0.0], intensity: [5.0; 3] }, Light::Ambient { radiance: [0.1; 3] }];
     let lit = |shadows| render(&object, &cam, &lights, &RenderSettings { shadows, ..Default::default() }, 0);
     let (with, without) = (lit(true), lit(false));
     let ambient_only = (film::linear_to_srgb(0.1 * 0.5) * 255.0).round() as u8;
     assert_eq!(with.color.get_pixel(29, 32).0, [ambient_only; 3]);
     assert!(without.color.get_pixel(29, 32).0[0] > ambient_only + 20);
-    // Far from the shadow, both agree and are lit.
-    assert_eq!(with.color.get_pixel(10, 32), without.color.get_pixel(10, 32));
-    assert!(with.color.get_pixel(10, 32).0[0] > ambient_only + 20);
+    // Far from the shadow, on the plate: both agree and are lit.
+    assert_eq!(with.color.get_pixel(40, 32), without.color.get_pixel(40, 32));
+    assert!(with.color.get_pixel(40, 32).0[0] > ambient_only + 20);
 }
 
 #[test]

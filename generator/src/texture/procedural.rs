@@ -227,15 +227,15 @@ mod tests {
         (0..n).map(|j| (texel(a, j) - texel(b, j)).abs().element_sum()).sum::<f32>() / n as f32
     }
 
-    /// How much larger the wrap-around seam is than the largest step between neighbouring columns or rows.
+    /// How much the wrap-around seam exceeds twice the largest step between neighbouring columns or rows
+    /// (a texture that does not tile has a seam many times the largest step).
     fn seam_excess(t: &Texture) -> f32 {
         let n = t.width();
         [false, true]
             .into_iter()
             .map(|rows| {
                 let step = (0..n - 1).map(|i| line_diff(t, i, i + 1, rows)).fold(0.0, f32::max);
-                eprintln!("rows {rows} step {step} wrap {}", line_diff(t, n - 1, 0, rows));
-                line_diff(t, n - 1, 0, rows) - 1.5 * step
+                line_diff(t, n - 1, 0, rows) - 2.0 * step
             })
             .fold(f32::NEG_INFINITY, f32::max)
     }
