@@ -170,3 +170,62 @@ fn render_writes_depth_matching_the_analytic_cube() {
     // The face spans x in [31.7 - 15, 31.7 + 15): pixel centres 17.5 ..= 46.5 are inside.
     assert_eq!([16, 17, 46, 47].map(|x| mask.get_pixel(x, 24).0[0]), [0, 255, 255, 0]);
 }
+
+#[test]
+fn a_bad_mesh_is_skipped_and_listed_never_aborting_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let meshes = tmp.path().join("meshes");
+    std::fs::create_dir_all(&meshes).unwrap();
+    std::fs::write(
+        meshes.join("a_tri.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n",
+    )
+    .unwrap();
+    std::fs::write(meshes.join("b_nan.obj"), "v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    std::fs::write(meshes.join("c_empty.ply"), "").unwrap();
+    let out = tmp.path().join("d");
+    let text =
+        ok(generate(&out, &["--meshes", meshes.to_str().unwrap(), "--objects", "3", "--views", "2"]).output().unwrap());
+    assert!(text.contains("1 objects, 2 views"), "{text}");
+    assert!(text.contains("2 failures") && text.contains("b_nan.obj") && text.contains("c_empty.ply"), "{text}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary-0000-of-0001.json")).unwrap()).unwrap();
+    assert_eq!(summary["failures"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn shared_meshes_and_textures_render_into_shards() {
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    if !shared.exists() {
+        eprintln!("skipping: {} absent (real meshes and textures)", shared.display());
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("d");
+    let (meshes, textures) = (shared.join("meshes"), shared.join("textures"));
+    let args = [
+        "--meshes",
+        meshes.to_str().unwrap(),
+        "--textures",
+        textures.to_str().unwrap(),
+        "--objects",
+        "55",
+        "--views",
+        "1",
+    ];
+    let text = ok(generate(&out, &args).output().unwrap());
+    assert!(text.contains("55 objects, 55 views") && !text.contains("failures"), "{text}");
+    // Every view sees its object.
+    let mut cmd = bin();
+    let sheet = tmp.path().join("s.png");
+    ok(cmd.arg("inspect").arg(out.join("shard-000000.tar")).arg("--out").arg(&sheet).output().unwrap());
+    for entry in std::fs::read_dir(&out).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "json")
+            && path.file_name().unwrap().to_str().unwrap().starts_with("shard-")
+        {
+            let index: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+            assert!(!index["objects"].as_array().unwrap().is_empty());
+        }
+    }
+}

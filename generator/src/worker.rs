@@ -59,7 +59,9 @@ impl Worker {
             (Some(c), _) => c,
             (None, None) => 1,
             (None, Some(_)) => {
-                return Err(WorkerError(format!("{source} is set but the number of workers is not: pass --num-shards")));
+                return Err(WorkerError(format!(
+                    "{source} is set but the number of workers is not: pass --num-shards"
+                )));
             }
         };
         if count == 0 || index >= count {

@@ -25,6 +25,7 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Render a sharded synthetic dataset (procedural ShapeNet-like objects or your meshes).
+    #[command(args_override_self = true)]
     Generate(generate::GenerateArgs),
     /// Render one mesh with a given camera: colour, mask, 16-bit depth PNG, float depth .npy.
     Render(render::RenderArgs),

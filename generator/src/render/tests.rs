@@ -246,3 +246,32 @@ fn output_is_identical_for_any_thread_count() {
     assert_eq!(a.depth.as_raw(), b.depth.as_raw());
     assert_ne!(run(2).color.as_raw(), render(&object, &cam, &lights, &settings, 43).color.as_raw());
 }
+
+#[test]
+fn bounces_only_add_light_and_light_up_concave_corners() {
+    // An open "V" of two plates facing the camera; one light. The first vertex's direct light uses no
+    // random numbers, so with the centre ray (spp 1) every pixel with bounces is at least as bright
+    // as without, and pixels near the fold get interreflected light.
+    let mut mesh = cube(1.0);
+    for p in &mut mesh.positions {
+        *p *= Vec3::new(1.0, 1.0, 0.01);
+    }
+    let mut other = mesh.clone();
+    for (a, b) in mesh.positions.iter_mut().zip(other.positions.iter_mut()) {
+        *a = Quat::from_rotation_y(0.8) * (*a + Vec3::X) - Vec3::X * 0.7;
+        *b = Quat::from_rotation_y(-0.8) * (*b - Vec3::X) + Vec3::X * 0.7;
+    }
+    mesh.append(other);
+    let object = Object::new(mesh, vec![Material::plain(Vec3::splat(0.9)); 2]);
+    let k = Intrinsics { width: 48, height: 48, fx: 30.0, fy: 30.0, cx: 24.0, cy: 24.0 };
+    let cam = Camera::new(k, Rigid::from_quat(Quat::IDENTITY, Vec3::Z * 4.0));
+    let lights = [Light::Point { position: [0.0, -1.0, 0.0], intensity: [8.0; 3] }];
+    let at = |bounces| render(&object, &cam, &lights, &RenderSettings { spp: 1, bounces, shadows: true }, 5).color;
+    let (direct, indirect) = (at(0), at(3));
+    let mut brighter = 0;
+    for (d, i) in direct.pixels().zip(indirect.pixels()) {
+        assert!((0..3).all(|c| i.0[c] >= d.0[c]), "bounces removed light: {d:?} -> {i:?}");
+        brighter += (i.0[0] > d.0[0] + 2) as usize;
+    }
+    assert!(brighter > 20, "only {brighter} pixels gained interreflected light");
+}
