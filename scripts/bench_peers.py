@@ -356,7 +356,9 @@ def make_peer(name, scene, mesh, threads):
 def time_passes(peer, views, repeats):
     """An untimed warm-up pass over all views (JIT, shader and kernel caches), then `repeats` timed passes.
 
-    Returns (first_frame_s, warmup_pass_s, times[repeat][view], outputs of the last pass).
+    Returns (first_frame_s, warmup_pass_s, times[repeat][view], outputs of the last pass, process CPU
+    seconds per wall second over the timed passes: about `threads` when the renderer had the cores to
+    itself, less when other processes competed for them).
     """
     warm = []
     for i, view in enumerate(views):
@@ -364,13 +366,15 @@ def time_passes(peer, views, repeats):
         peer.render(view, i)
         warm.append(time.perf_counter() - t0)
     times, last = [], [None] * len(views)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     for r in range(repeats):
         times.append([])
         for i, view in enumerate(views):
             t0 = time.perf_counter()
             last[i] = peer.render(view, (1 + r) * len(views) + i)
             times[-1].append(time.perf_counter() - t0)
-    return warm[0], sum(warm), times, last
+    cpu_per_wall = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    return warm[0], sum(warm), times, last, cpu_per_wall
 
 
 def depth_at_centre(scene, view, depth):
@@ -410,7 +414,7 @@ def run_worker(name, scene_path, repeats, threads, save_dir):
     peer = make_peer(name, scene, mesh, threads)
     setup = time.perf_counter() - t0
     views = scene["views"]
-    first, warmup, per_pass, last = time_passes(peer, views, repeats)
+    first, warmup, per_pass, last, cpu_per_wall = time_passes(peer, views, repeats)
     times = [t for p in per_pass for t in p]
     depths = [peer.depth(v, i, out) for i, (v, out) in enumerate(zip(views, last))]
     if save_dir:
@@ -435,6 +439,7 @@ def run_worker(name, scene_path, repeats, threads, save_dir):
         "repeats": repeats,
         "spp": scene["spp"],
         "threads": threads,
+        "cpu_per_wall": cpu_per_wall,
         "triangles": int(len(mesh[1])),
         "update": peer.update,
         "version": peer.version,

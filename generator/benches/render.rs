@@ -32,7 +32,9 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = root.join("bench-out");
     std::fs::create_dir_all(&out).expect("create bench-out");
-    let cfg = GenerateConfig::default();
+    // Mitsuba's perspective sensor needs fx = fy: use the original camera with fy := fx.
+    let mut cfg = GenerateConfig::default();
+    cfg.camera.fy = cfg.camera.fx;
     let mut cases: Vec<Case> = (0..3).map(|i| procedural_case(&cfg, i)).collect();
     cases.extend(shared_cases(&cfg, &root.join("../shared/data/meshes")));
     println!(
@@ -80,7 +82,7 @@ fn shared_cases(cfg: &GenerateConfig, dir: &Path) -> Vec<Case> {
         println!("(../shared/data absent: real meshes skipped)");
         return Vec::new();
     }
-    ["bunny.obj", "duck/duck.obj", "teddy.obj"]
+    let mut cases: Vec<Case> = ["bunny.obj", "duck/duck.obj", "teddy.obj"]
         .iter()
         .enumerate()
         .filter_map(|(i, name)| {
@@ -88,7 +90,31 @@ fn shared_cases(cfg: &GenerateConfig, dir: &Path) -> Vec<Case> {
             mesh.normalize(1.0);
             Some(Case { name: name.to_string(), mesh, views: views(cfg, 100 + i as u64) })
         })
-        .collect()
+        .collect();
+    // A dense mesh, as ShapeNet models often are: the bunny split twice (16x the triangles).
+    if let Some(bunny) = cases.first() {
+        let mesh = split_triangles(&split_triangles(&bunny.mesh));
+        cases.push(Case { name: "bunny.obj split x16".into(), mesh, views: bunny.views.clone() });
+    }
+    cases
+}
+
+/// Each triangle into four by its edge midpoints (same surface, 4x the triangles).
+fn split_triangles(mesh: &TriMesh) -> TriMesh {
+    let mut positions = mesh.positions.clone();
+    let mut triangles = Vec::with_capacity(mesh.triangles.len() * 4);
+    let mut mid = std::collections::HashMap::new();
+    for &[a, b, c] in &mesh.triangles {
+        let mut m = |i: u32, j: u32| {
+            *mid.entry((i.min(j), i.max(j))).or_insert_with(|| {
+                positions.push(0.5 * (positions[i as usize] + positions[j as usize]));
+                positions.len() as u32 - 1
+            })
+        };
+        let (ab, bc, ca) = (m(a, b), m(b, c), m(c, a));
+        triangles.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+    }
+    TriMesh { positions, triangles, ..Default::default() }
 }
 
 fn views(cfg: &GenerateConfig, i: u64) -> Vec<(Rigid, Vec<Light>)> {

@@ -26,13 +26,20 @@ pub fn linear_to_srgb(x: f32) -> f32 {
 /// Converts a row-major pixel buffer into a View seen by `camera`.
 pub fn develop(pixels: &[Pixel], camera: Camera) -> View {
     let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-    let color = RgbImage::from_fn(w, h, |x, y| {
-        let c = pixels[(y * w + x) as usize].color;
-        image::Rgb([c.x, c.y, c.z].map(|v| (linear_to_srgb(v) * 255.0).round() as u8))
-    });
-    let depth = ImageBuffer::from_fn(w, h, |x, y| image::Luma([pixels[(y * w + x) as usize].depth]));
-    let mask = GrayImage::from_fn(w, h, |x, y| image::Luma([if pixels[(y * w + x) as usize].hit { 255 } else { 0 }]));
-    View { color, depth, mask, camera }
+    let mut rgb = vec![0u8; pixels.len() * 3];
+    for (out, p) in rgb.chunks_exact_mut(3).zip(pixels) {
+        if p.color != Vec3::ZERO {
+            out.copy_from_slice(&p.color.to_array().map(|v| (linear_to_srgb(v) * 255.0).round() as u8));
+        }
+    }
+    let depth = pixels.iter().map(|p| p.depth).collect();
+    let mask = pixels.iter().map(|p| if p.hit { 255 } else { 0 }).collect();
+    View {
+        color: RgbImage::from_raw(w, h, rgb).expect("film size matches the camera"),
+        depth: ImageBuffer::from_raw(w, h, depth).expect("film size matches the camera"),
+        mask: GrayImage::from_raw(w, h, mask).expect("film size matches the camera"),
+        camera,
+    }
 }
 
 #[cfg(test)]

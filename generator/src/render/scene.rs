@@ -65,8 +65,8 @@ impl Object {
         self.bounds
     }
 
-    /// Pixel rectangle [x0, y0, x1, y1) that can see the object (projected bounding box, one pixel
-    /// of margin); the whole image when the box reaches behind the camera.
+    /// Pixel rectangle [x0, y0, x1, y1) that can see the object: the bounding box of the projected
+    /// vertices plus one pixel; the whole image when the object reaches behind the camera.
     pub fn screen_bounds(&self, camera: &Camera) -> [usize; 4] {
         let k = &camera.intrinsics;
         let full = [0, 0, k.width as usize, k.height as usize];
@@ -75,10 +75,10 @@ impl Object {
             return full;
         }
         let (mut lo, mut hi) = (glam::Vec2::splat(f32::INFINITY), glam::Vec2::splat(f32::NEG_INFINITY));
-        for c in corners {
-            let p = k.project(c);
-            lo = lo.min(p);
-            hi = hi.max(p);
+        for &p in &self.mesh.positions {
+            let px = k.project(camera.camera_from_object.point(p));
+            lo = lo.min(px);
+            hi = hi.max(px);
         }
         let clamp = |v: f32, max: u32| v.clamp(0.0, max as f32) as usize;
         [
