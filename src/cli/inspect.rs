@@ -62,10 +62,10 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One row per object: for each view, colour, depth (turbo colour map) and mask side by side.
+/// One row per object: for each view, colour, depth (turbo colour map) and mask side by side, each
+/// cropped to a square around the object so small objects in full frames stay visible.
 fn contact_sheet(rows: &[Vec<View>], cell_h: u32) -> RgbImage {
-    let aspect = rows.first().and_then(|r| r.first()).map_or(1.0, |v| v.color.width() as f32 / v.color.height() as f32);
-    let cell_w = (cell_h as f32 * aspect).round() as u32;
+    let cell_w = cell_h;
     let cols = rows.iter().map(Vec::len).max().unwrap_or(0) as u32 * 3;
     let gap = 2;
     let mut sheet = RgbImage::from_pixel(
@@ -75,15 +75,32 @@ fn contact_sheet(rows: &[Vec<View>], cell_h: u32) -> RgbImage {
     );
     for (r, views) in rows.iter().enumerate() {
         for (c, view) in views.iter().enumerate() {
+            let [x, y, side] = object_square(view);
             let cells = [view.color.clone(), depth_colormap(view), gray_to_rgb(&view.mask)];
             for (k, img) in cells.iter().enumerate() {
-                let small = imageops::resize(img, cell_w, cell_h, imageops::FilterType::Triangle);
+                let square = imageops::crop_imm(img, x, y, side, side).to_image();
+                let small = imageops::resize(&square, cell_w, cell_h, imageops::FilterType::Triangle);
                 let x = (c as u32 * 3 + k as u32) * (cell_w + gap);
                 imageops::replace(&mut sheet, &small, x as i64, (r as u32 * (cell_h + gap)) as i64);
             }
         }
     }
     sheet
+}
+
+/// The square [x, y, side] around the mask's bounding box with a 15% margin, inside the image.
+fn object_square(view: &View) -> [u32; 3] {
+    let (w, h) = view.mask.dimensions();
+    let on = view.mask.enumerate_pixels().filter(|p| p.2.0[0] > 0);
+    let (x0, y0, x1, y1) =
+        on.fold((w, h, 0, 0), |(a, b, c, d), (x, y, _)| (a.min(x), b.min(y), c.max(x + 1), d.max(y + 1)));
+    if x0 >= x1 {
+        let side = w.min(h);
+        return [(w - side) / 2, (h - side) / 2, side];
+    }
+    let side = (((x1 - x0).max(y1 - y0) as f32 * 1.3) as u32).clamp(1, w.min(h));
+    let clamp = |c: u32, limit: u32| c.saturating_sub(side / 2).min(limit - side);
+    [clamp((x0 + x1) / 2, w), clamp((y0 + y1) / 2, h), side]
 }
 
 fn gray_to_rgb(img: &image::GrayImage) -> RgbImage {
