@@ -13,9 +13,11 @@ use std::time::Instant;
 use glam::Vec3;
 use latentfusion_core::{Camera, Rigid, seed};
 use latentfusion_generator::config::{GenerateConfig, Mode};
+use latentfusion_generator::job::Job;
 use latentfusion_generator::mesh::{TriMesh, load_mesh};
 use latentfusion_generator::render::{Light, Material, Object, RenderSettings, render_counted};
 use latentfusion_generator::scene::{sample_lights, sample_pose, view_camera};
+use latentfusion_generator::worker::Worker;
 use serde_json::{Value, json};
 
 const VIEWS: usize = 6;
@@ -65,9 +67,45 @@ fn main() {
             "crop_speedup": full.0 / crop.0, "peers": peers}));
         print_peer_ratios(&peers, full.0);
     }
+    let pipeline = pipeline_throughput(&out);
     let path = out.join("render.json");
+    let report = json!({"cases": report, "pipeline": pipeline});
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap()).expect("write report");
     println!("report: {}", path.display());
+}
+
+/// The whole `generate` pipeline (object, BVH, render, PNG encoding, tar) in views/s, full frames vs
+/// 128 x 128 crops, on 4 procedural objects x 8 views with the default scene randomisation.
+fn pipeline_throughput(out: &Path) -> Value {
+    println!("\ngenerate pipeline (render + PNG encoding + shard), 4 procedural objects x 8 views:");
+    let mut rows = Vec::new();
+    for (mode, spp) in [(Mode::Full, 1), (Mode::Crop, 1), (Mode::Crop, 4)] {
+        let dir = out.join(format!("pipeline-{mode:?}-{spp}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = GenerateConfig {
+            objects: 4,
+            objects_per_shard: 4,
+            views: 8,
+            mode,
+            crop_size: 128,
+            spp,
+            ..Default::default()
+        };
+        let summary = Job::new(cfg, &dir, Worker::SOLE, false).and_then(|j| j.run()).expect("generate");
+        let bytes: u64 = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().metadata().unwrap().len()).sum();
+        println!(
+            "  {:<6} spp {spp}: {:>7.1} views/s, {:>6.2} Mrays/s, {:>6.1} KB/view",
+            format!("{mode:?}"),
+            summary.views_per_s(),
+            summary.rays as f64 / summary.seconds / 1e6,
+            bytes as f64 / 1e3 / summary.views as f64
+        );
+        rows.push(json!({"mode": format!("{mode:?}"), "spp": spp, "views_per_s": summary.views_per_s(), "kb_per_view": bytes as f64 / 1e3 / summary.views as f64}));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let ratio = rows[1]["views_per_s"].as_f64().unwrap() / rows[0]["views_per_s"].as_f64().unwrap();
+    println!("  crop (1 spp) / full: {ratio:.1}x views/s");
+    json!({"rows": rows, "crop_over_full": ratio})
 }
 
 fn procedural_case(cfg: &GenerateConfig, i: u64) -> Case {

@@ -101,22 +101,15 @@ impl Bsdf {
     /// the directional albedo stays ≤ 1 (white-furnace test).
     #[inline]
     pub fn f(&self, wo: Vec3, wi: Vec3) -> Vec3 {
-        let Some(wm) = half_vector(wo, wi) else { return Vec3::ZERO };
-        self.f_diffuse(wo, wi) + self.f_specular(wo, wi, wm)
+        self.at(wo).f(wi)
     }
 
-    /// The coupled diffuse term f_d of [`Bsdf::f`] (both directions above the horizon).
+    /// The BSDF with `wo` fixed: the terms that depend on wo only (Λ(wo), the diffuse coupling) are
+    /// computed once, for evaluating many lights at one shading point.
     #[inline]
-    fn f_diffuse(&self, wo: Vec3, wi: Vec3) -> Vec3 {
-        let coupling = (28.0 / 23.0) * FRAC_1_PI * schlick_complement(wi.z) * schlick_complement(wo.z);
-        self.diffuse * (Vec3::ONE - self.f0) * coupling
-    }
-
-    /// The specular term D·F·G/(4 cosθi cosθo) of [`Bsdf::f`], for half vector `wm`.
-    #[inline]
-    fn f_specular(&self, wo: Vec3, wi: Vec3, wm: Vec3) -> Vec3 {
-        let s = &self.spec;
-        fresnel_schlick(self.f0, wo.dot(wm)) * (s.d(wm) * s.g(wo, wi) / (4.0 * wi.z * wo.z))
+    pub fn at(&self, wo: Vec3) -> BsdfAt<'_> {
+        let diffuse = self.diffuse * (Vec3::ONE - self.f0) * ((28.0 / 23.0) * FRAC_1_PI * schlick_complement(wo.z));
+        BsdfAt { bsdf: self, wo, lambda_o: self.spec.lambda(wo), diffuse }
     }
 
     /// Probability of sampling the specular lobe: its share of F0 vs ρd luminance, in [0.1, 0.9].
@@ -150,6 +143,27 @@ impl Bsdf {
         };
         let pdf = self.pdf(wo, wi);
         (pdf > 0.0).then(|| BsdfSample { wi, f: self.f(wo, wi), pdf })
+    }
+}
+
+/// A [`Bsdf`] at a fixed outgoing direction (see [`Bsdf::at`]).
+pub struct BsdfAt<'a> {
+    bsdf: &'a Bsdf,
+    wo: Vec3,
+    lambda_o: f32,
+    /// ρd(1 − F0)·28/(23π)·(1 − (1 − cosθo/2)⁵).
+    diffuse: Vec3,
+}
+
+impl BsdfAt<'_> {
+    /// f(wo, wi) as [`Bsdf::f`]: coupled diffuse plus D·F·G/(4 cosθi cosθo), G height-correlated.
+    #[inline]
+    pub fn f(&self, wi: Vec3) -> Vec3 {
+        let Some(wm) = half_vector(self.wo, wi) else { return Vec3::ZERO };
+        let s = &self.bsdf.spec;
+        let g = 1.0 / (1.0 + self.lambda_o + s.lambda(wi));
+        let specular = fresnel_schlick(self.bsdf.f0, self.wo.dot(wm)) * (s.d(wm) * g / (4.0 * wi.z * self.wo.z));
+        self.diffuse * schlick_complement(wi.z) + specular
     }
 }
 
@@ -278,11 +292,12 @@ mod tests {
         let n = 400;
         for theta in [0.0f32, 0.7, 1.4] {
             let wo = spherical(theta, 0.0);
+            let at = b.at(wo);
             let sum: Vec3 = (0..n * n)
                 .map(|k| {
                     let (z, phi) = (((k / n) as f32 + 0.5) / n as f32, ((k % n) as f32 + 0.5) / n as f32 * TAU);
                     let r = (1.0 - z * z).sqrt();
-                    b.f_diffuse(wo, Vec3::new(r * phi.cos(), r * phi.sin(), z)) * z
+                    at.diffuse * schlick_complement(Vec3::new(r * phi.cos(), r * phi.sin(), z).z) * z
                 })
                 .sum();
             let integral = sum * TAU / (n * n) as f32;

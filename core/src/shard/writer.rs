@@ -3,7 +3,7 @@
 
 use std::collections::{BTreeMap, HashSet};
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use super::codec::EncodedView;
@@ -12,6 +12,7 @@ use super::index::{
     BLOCK, FORMAT, ObjectEntry, ShardIndex, VERSION, ViewPart, object_member, validate_key, view_member,
 };
 use super::{index_name, shard_name};
+use crate::fsutil::{rename_durably, tmp_path, write_atomic};
 
 /// What [`ShardWriter::finish`] wrote.
 #[derive(Clone, Debug, PartialEq)]
@@ -127,7 +128,7 @@ impl ShardWriter {
         let tar = self.dir.join(shard_name(self.shard));
         let index_path = self.dir.join(index_name(self.shard));
         remove_if_present(&index_path)?;
-        rename_durably(&self.tmp, &tar)?;
+        rename_durably(&self.tmp, &tar).map_err(|e| ShardError::io(&tar, e))?;
         let summary = ShardSummary {
             tar,
             index: index_path,
@@ -149,13 +150,6 @@ impl ShardWriter {
     }
 }
 
-/// `path` with `.tmp` appended.
-pub(crate) fn tmp_path(path: &Path) -> PathBuf {
-    let mut name = path.as_os_str().to_owned();
-    name.push(".tmp");
-    PathBuf::from(name)
-}
-
 fn remove_if_present(path: &Path) -> Result<(), ShardError> {
     match std::fs::remove_file(path) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(ShardError::io(path, e)),
@@ -163,28 +157,13 @@ fn remove_if_present(path: &Path) -> Result<(), ShardError> {
     }
 }
 
-/// Serialises `index` to `path.tmp`, fsyncs it and renames it to `path`.
+/// Serialises `index` and writes it to `path` atomically.
 fn write_atomically(path: &Path, index: &ShardIndex) -> Result<(), ShardError> {
-    let tmp = tmp_path(path);
-    let io = |e| ShardError::io(&tmp, e);
     let mut bytes = serde_json::to_vec(index).map_err(|source| ShardError::Json {
-        path: tmp.display().to_string(),
+        path: path.display().to_string(),
         member: "index".into(),
         source,
     })?;
     bytes.push(b'\n');
-    let mut file = File::create(&tmp).map_err(io)?;
-    file.write_all(&bytes).map_err(io)?;
-    file.sync_all().map_err(io)?;
-    rename_durably(&tmp, path)
-}
-
-/// Renames `from` to `to` and, on Unix, fsyncs the directory so that the rename survives a crash.
-fn rename_durably(from: &Path, to: &Path) -> Result<(), ShardError> {
-    std::fs::rename(from, to).map_err(|e| ShardError::io(to, e))?;
-    #[cfg(unix)]
-    if let Some(dir) = to.parent().filter(|d| !d.as_os_str().is_empty()) {
-        File::open(dir).and_then(|d| d.sync_all()).map_err(|e| ShardError::io(dir, e))?;
-    }
-    Ok(())
+    write_atomic(path, &bytes).map_err(|e| ShardError::io(path, e))
 }

@@ -149,6 +149,7 @@ fn radiance(
 #[inline]
 fn direct(object: &Object, lights: &LightSet, settings: &RenderSettings, sh: &Shading, rays: &mut u64) -> Vec3 {
     let mut l = Vec3::ZERO;
+    let bsdf = sh.bsdf.at(sh.wo);
     for light in &lights.points {
         let to_light = light.position - sh.p;
         let d2 = to_light.length_squared();
@@ -162,7 +163,7 @@ fn direct(object: &Object, lights: &LightSet, settings: &RenderSettings, sh: &Sh
             continue;
         }
         let wi_local = sh.frame.to_local(wi);
-        l += sh.bsdf.f(sh.wo, wi_local) * light.intensity * wi_local.z.abs() / d2;
+        l += bsdf.f(wi_local) * light.intensity * wi_local.z.abs() / d2;
     }
     l
 }
