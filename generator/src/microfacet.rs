@@ -50,7 +50,12 @@ impl Beckmann {
             return 0.0;
         }
         let a2 = self.alpha * self.alpha;
-        (-tan2 / a2).exp() / (PI * a2 * cos4)
+        let e = tan2 / a2;
+        // exp(−88) underflows f32; skip libm's slow underflow path.
+        if e > 87.0 {
+            return 0.0;
+        }
+        (-e).exp() / (PI * a2 * cos4)
     }
 
     /// Smith Λ(w), exact Beckmann form: with a = 1/(α tanθ),

@@ -4,8 +4,10 @@
 
 use glam::Vec3;
 use latentfusion_core::rotation::{random_direction, random_rotation};
+use latentfusion_core::seed;
 use latentfusion_core::{Camera, Intrinsics, Rigid, Viewport};
 use rand::Rng;
+use rayon::prelude::*;
 
 use crate::config::{GenerateConfig, Mode, Roughness};
 use crate::microfacet::sample_alpha;
@@ -111,7 +113,6 @@ pub fn sample_lights(cfg: &GenerateConfig, object_center: Vec3, rng: &mut impl R
 #[cfg(test)]
 mod tests {
     use super::*;
-    use latentfusion_core::seed;
 
     #[test]
     fn poses_keep_the_object_in_frame_and_in_range() {

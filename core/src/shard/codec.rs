@@ -97,11 +97,16 @@ fn quantise_depth(depth: &DepthImage, scale: f32) -> Result<Vec<u16>, ShardError
         if !z.is_finite() || z < 0.0 {
             return Err(view_error("depth", format!("pixel ({x}, {y}) is {z}, expected finite and >= 0")));
         }
-        let q = (f64::from(z) / f64::from(scale)).round();
-        if q > f64::from(u16::MAX) {
+        if z == 0.0 {
+            counts.push(0);
+            continue;
+        }
+        // Round half up by truncation (v >= 0); `f64::round` is a libm call on baseline x86-64.
+        let q = (f64::from(z) / f64::from(scale) + 0.5) as u64;
+        if q > u64::from(u16::MAX) {
             return Err(view_error("depth", format!("pixel ({x}, {y}) = {z} overflows 16 bits at scale {scale}")));
         }
-        counts.push(if z > 0.0 { (q as u16).max(1) } else { 0 });
+        counts.push((q as u16).max(1));
     }
     Ok(counts)
 }

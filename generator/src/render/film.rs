@@ -29,7 +29,8 @@ pub fn develop(pixels: &[Pixel], camera: Camera) -> View {
     let mut rgb = vec![0u8; pixels.len() * 3];
     for (out, p) in rgb.chunks_exact_mut(3).zip(pixels) {
         if p.color != Vec3::ZERO {
-            out.copy_from_slice(&p.color.to_array().map(|v| (linear_to_srgb(v) * 255.0).round() as u8));
+            // Truncation of v + 0.5 rounds (v >= 0) without a libm call.
+            out.copy_from_slice(&p.color.to_array().map(|v| (linear_to_srgb(v) * 255.0 + 0.5) as u8));
         }
     }
     let depth = pixels.iter().map(|p| p.depth).collect();
