@@ -50,5 +50,11 @@ pub fn list_shards(dir: &Path) -> Result<Vec<PathBuf>, ShardError> {
     Ok(shards.into_iter().map(|(_, p)| p).collect())
 }
 
+/// The complete shards of `dir` (see [`is_complete`]), sorted by N: what a reader should open.
+pub fn list_complete_shards(dir: &Path) -> Result<Vec<PathBuf>, ShardError> {
+    let shards = list_shards(dir)?;
+    Ok(shards.into_iter().filter(|p| index::shard_number(p).is_some_and(|n| is_complete(dir, n))).collect())
+}
+
 #[cfg(test)]
 mod tests;

@@ -228,6 +228,9 @@ fn list_shards_is_sorted_and_is_complete_checks_the_pair() {
     let listed = list_shards(dir.path()).unwrap();
     assert_eq!(listed, [dir.path().join(shard_name(2)), dir.path().join(shard_name(10))]);
     assert!(is_complete(dir.path(), 2) && is_complete(dir.path(), 10) && !is_complete(dir.path(), 3));
+    std::fs::remove_file(dir.path().join(index_name(10))).unwrap();
+    assert_eq!(list_complete_shards(dir.path()).unwrap(), [dir.path().join(shard_name(2))]);
+    write_fixture(dir.path(), 10);
     // Rewriting a complete shard: until finish, the old pair stays complete.
     let writer = ShardWriter::create(dir.path(), 2, json!({})).unwrap();
     assert!(is_complete(dir.path(), 2));
