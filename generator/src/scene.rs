@@ -24,13 +24,15 @@ fn uniform3(rng: &mut impl Rng, range: [f32; 2]) -> Vec3 {
 }
 
 /// One random material per mesh slot: a texture with probability p_texture, else a uniform colour.
+/// Each slot draws from its own seed, so procedural textures are generated in parallel.
 pub fn sample_materials(
     cfg: &GenerateConfig,
     slots: usize,
     textures: &TextureLibrary,
     rng: &mut impl Rng,
 ) -> Vec<Material> {
-    (0..slots.max(1)).map(|_| sample_material(cfg, textures, rng)).collect()
+    let seeds: Vec<u64> = (0..slots.max(1)).map(|_| rng.random()).collect();
+    seeds.par_iter().map(|&s| sample_material(cfg, textures, &mut seed::rng(s, &[]))).collect()
 }
 
 fn sample_material(cfg: &GenerateConfig, textures: &TextureLibrary, rng: &mut impl Rng) -> Material {
