@@ -18,13 +18,25 @@ pub struct Viewport {
     pub y1: f32,
 }
 
-/// The original's `camera_dist` d' for crop size S (`optimal_camera_dist(f=615.4991, S, r=0.5,
-/// slack=128/S)`): 5.78 at S = 128 and 2.854 at S = 256; other sizes scale as 1/S from S = 256.
+/// The original's `recon/utils.py: optimal_camera_dist`: the distance at which a sphere of `radius`
+/// just fits an image of `size` px with focal length `focal` px, plus `slack` (the original passes
+/// 128 / size), giving 5.78 at 128 px and 2.85 at 256 px.
+pub fn optimal_camera_dist(focal: f64, size: u32, radius: f64, slack: f64) -> f64 {
+    let theta = (size as f64 / 2.0).atan2(focal); // half field of view
+    let x = radius * theta.cos() / theta.sin();
+    // Law of cosines in the triangle camera – tangent point – sphere centre.
+    let d = (x * x + radius * radius - 2.0 * x * radius * (std::f64::consts::FRAC_PI_2 - theta).cos()).sqrt();
+    d + slack
+}
+
+/// The default `camera_dist` d' for crop size S: the original's values at S = 128 (5.78) and 256
+/// (2.854, train.sh); other sizes keep train.sh's framing (the object covers the same fraction of the
+/// crop when d' scales as 1/S: 11.42 at 64 px, 22.83 at 32 px).
 pub fn default_camera_dist(size: u32) -> f32 {
+    let dist = |s| optimal_camera_dist(Intrinsics::ORIGINAL.fy as f64, s, 0.5, 128.0 / s as f64);
     match size {
-        128 => 5.78,
-        256 => 2.854,
-        s => 2.854 * 256.0 / s as f32,
+        128 | 256 => dist(size) as f32,
+        s => (dist(256) * 256.0 / s as f64) as f32,
     }
 }
 
@@ -51,6 +63,13 @@ impl Viewport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn default_camera_dist_matches_the_original_values() {
+        assert!((default_camera_dist(128) - 5.783).abs() < 1e-3);
+        assert!((default_camera_dist(256) - 2.854).abs() < 1e-3);
+        assert!((default_camera_dist(64) - 2.854 * 4.0).abs() < 4e-3);
+    }
 
     #[test]
     fn zoom_box_is_centred_and_scales_with_depth() {

@@ -303,7 +303,7 @@ mod tests {
         let c = GenerateConfig::parse("", Path::new("x.toml")).unwrap();
         assert_eq!(c, GenerateConfig::default());
         assert_eq!(c.camera.intrinsics(), Intrinsics::ORIGINAL);
-        assert_eq!(c.camera_dist(), 5.78);
+        assert!((c.camera_dist() - 5.783).abs() < 1e-3);
     }
 
     #[test]

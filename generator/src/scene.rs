@@ -176,6 +176,6 @@ mod tests {
         let c = cam.intrinsics.project(Vec3::new(0.2, -0.1, 2.0));
         assert!((c - glam::Vec2::splat(64.0)).length() < 1e-3);
         assert_eq!(cam.intrinsics.width, 128);
-        assert!((cam.viewport.unwrap().width() - 128.0 * 5.78 / 2.0).abs() < 1e-3);
+        assert!((cam.viewport.unwrap().width() - 128.0 * cfg.camera_dist() / 2.0).abs() < 1e-3);
     }
 }

@@ -3,6 +3,7 @@
 mod generate;
 mod inspect;
 mod render;
+mod train;
 
 use clap::{Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
@@ -31,6 +32,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// List a shard's objects and views and write a contact sheet PNG.
     Inspect(inspect::InspectArgs),
+    /// Train the reconstruction network on shards: checkpoints, metrics, loss plot, safetensors export.
+    Train(train::TrainArgs),
 }
 
 /// Structured logs on stderr (tracing).
@@ -59,5 +62,6 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Generate(args) => generate::run(args),
         Command::Render(args) => render::run(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Train(args) => train::run(args),
     }
 }

@@ -5,9 +5,12 @@
 #![forbid(unsafe_code)]
 
 pub mod blocks;
+pub mod config;
 pub mod data;
 pub mod fusion;
+pub mod latentfusion;
 pub mod modeling;
 pub mod ops;
 pub mod rendering;
+pub mod train;
 pub mod transform;

@@ -1,0 +1,318 @@
+//! The LatentFusion model configuration (the `[model]` section of `configs/*.toml`) and its presets:
+//! the original's train.sh @256 and train_reconstruct.py defaults @128 (notes §1.2), and two small
+//! CPU configs. Every sub-network is given by the original's block strings (notes §1.1).
+
+use serde::{Deserialize, Serialize};
+
+use latentfusion_core::viewport::{default_camera_dist, optimal_camera_dist};
+
+use crate::blocks::{SpecError, StackSpec, UNetSpec};
+use crate::fusion::FusionKind;
+
+/// Focal length (px) of the original's training intrinsics (`consts.INTRINSIC` fy), used by
+/// [`optimal_camera_dist`] for the presets.
+pub const TRAIN_FOCAL_PX: f64 = 615.4991;
+
+/// Object radius in normalised units (diameter ≤ 1, notes §0).
+pub const OBJECT_RADIUS: f64 = 0.5;
+
+/// The network's shape. Block strings: `"a,D,b,U,c"` lists widths; `D`/`U` make the next block
+/// downsample/upsample; U-Nets have `down:up`; `"none"` is an empty stack (h_obj only).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatentFusionConfig {
+    /// Side S of the square zoomed input and output crops (px).
+    pub image_size: usize,
+    /// Side N of the object-frame grid sampled by T_c→o; the camera volume after g_cam must have the
+    /// same side (as in the original).
+    pub voxels: usize,
+    /// Whether the encoder gets a normalised depth channel (original `input_depth`; train.sh: no).
+    pub input_depth: bool,
+    /// g_pix U-Net (`"64,D,128,…:512,U,256"`); its input conv takes 4 or 5 channels.
+    pub pixel_encoder: String,
+    /// g_cam block stack; its first width is p↑'s feature count C'.
+    pub camera_encoder: String,
+    /// g_obj block stack (a 1×1×1 conv follows); its last width is the latent's channel count.
+    pub object_encoder: String,
+    /// View fusion. The original's train.sh uses the ConvGRU; its script default is a max pool.
+    pub fusion: FusionKind,
+    /// h_obj block stack, or `"none"`.
+    pub object_decoder: String,
+    /// h_cam block stack; p↓ flattens its output.
+    pub camera_decoder: String,
+    /// h_pix U-Net; its first width is p↓'s output width Φ′.
+    pub pixel_decoder: String,
+    /// Object distance d′ that the zoom crop emulates (notes §0 "Zoom"), in normalised units.
+    pub camera_dist: f64,
+}
+
+/// An inconsistent model configuration, naming the `[model]` field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// A malformed block string.
+    #[error("model.{field}: {source}")]
+    Spec {
+        /// The field.
+        field: &'static str,
+        /// What is wrong with it.
+        #[source]
+        source: SpecError,
+    },
+    /// A part does not start at the width the previous part ends with.
+    #[error("model.{field} starts at width {found}, but the previous part outputs {expected} channels")]
+    Width {
+        /// The field.
+        field: &'static str,
+        /// Width of the previous part's output.
+        expected: usize,
+        /// First width of this part.
+        found: usize,
+    },
+    /// A part's spatial size does not work out.
+    #[error("model.{field}: {what} is {found}, expected {expected}")]
+    Side {
+        /// The field.
+        field: &'static str,
+        /// Which size.
+        what: &'static str,
+        /// The required size.
+        expected: usize,
+        /// The size the config gives.
+        found: usize,
+    },
+    /// A side that cannot be halved evenly by a `D` block.
+    #[error("model.{field}: a D block halves side {side}, which is odd or zero")]
+    Halving {
+        /// The field.
+        field: &'static str,
+        /// The side before the failing halving.
+        side: usize,
+    },
+    /// `camera_dist` is not a positive finite number.
+    #[error("model.camera_dist must be positive and finite, got {0}")]
+    CameraDist(f64),
+}
+
+/// The parsed parts of a [`LatentFusionConfig`] with the derived sizes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelParts {
+    /// g_pix.
+    pub pixel_encoder: UNetSpec,
+    /// g_cam.
+    pub camera_encoder: StackSpec,
+    /// g_obj (without its 1×1×1 output conv).
+    pub object_encoder: StackSpec,
+    /// h_obj (empty for `"none"`).
+    pub object_decoder: StackSpec,
+    /// h_cam.
+    pub camera_decoder: StackSpec,
+    /// h_pix.
+    pub pixel_decoder: UNetSpec,
+    /// Side of g_pix's output = depth slices D of p↑'s camera volume.
+    pub feature_side: usize,
+    /// Side of the fused latent Ψ (after g_obj).
+    pub latent_side: usize,
+    /// Side of the rendering frustum volume (after h_obj; h_cam keeps or resamples it).
+    pub render_side: usize,
+    /// Side of h_cam's output = depth slices D flattened by p↓.
+    pub projected_side: usize,
+}
+
+impl Default for LatentFusionConfig {
+    /// The shipped model: [`LatentFusionConfig::original_256`].
+    fn default() -> Self {
+        Self::original_256()
+    }
+}
+
+impl LatentFusionConfig {
+    /// A tiny CI config: 32² images, 8³ voxels, ConvGRU fusion, about 82k parameters; crops framed
+    /// like the 256-px model.
+    pub fn smoke() -> Self {
+        LatentFusionConfig {
+            image_size: 32,
+            voxels: 8,
+            input_depth: false,
+            pixel_encoder: "8,D,16,D,16,D,32:32,U,16,16".into(),
+            camera_encoder: "4,8".into(),
+            object_encoder: "8,8".into(),
+            fusion: FusionKind::Gru,
+            object_decoder: "8,8".into(),
+            camera_decoder: "8,8".into(),
+            pixel_decoder: "16,D,16,D,16:16,U,16,U,8,U,8,U,8".into(),
+            camera_dist: f64::from(default_camera_dist(32)),
+        }
+    }
+
+    /// A CPU training config: 64² images, 16³ voxels, depth input, ConvGRU, about 1.1M parameters,
+    /// most of them in the 2-D U-Nets at low resolution; the 3-D parts stay 8–16 channels wide
+    /// because 3-D convs at 16³ dominate the CPU step time.
+    pub fn cpu_small() -> Self {
+        LatentFusionConfig {
+            image_size: 64,
+            voxels: 16,
+            input_depth: true,
+            pixel_encoder: "16,D,32,D,48,D,64,D,96:96,U,64,U,32".into(),
+            camera_encoder: "8,16".into(),
+            object_encoder: "16,16".into(),
+            fusion: FusionKind::Gru,
+            object_decoder: "none".into(),
+            camera_decoder: "16,16".into(),
+            pixel_decoder: "64,D,96,D,96:96,U,96,U,48,U,32,U,16".into(),
+            camera_dist: f64::from(default_camera_dist(64)),
+        }
+    }
+
+    /// The original `train_reconstruct.py` defaults at 128² (72.57M parameters, notes §1.2). Its
+    /// default fuser is a max pool; this preset uses the mean pool (the paper's "Avg Pool"), which
+    /// has no parameters either.
+    pub fn paper_128() -> Self {
+        LatentFusionConfig {
+            image_size: 128,
+            voxels: 16,
+            input_depth: false,
+            pixel_encoder: "64,D,64,D,128,D,256,D,512,D,512,D,512:512,U,512,U,512,U,256".into(),
+            camera_encoder: "32,64,128".into(),
+            object_encoder: "128,256".into(),
+            fusion: FusionKind::Mean,
+            object_decoder: "256,256".into(),
+            camera_decoder: "256,256,256".into(),
+            pixel_decoder: "256,D,512,D,512,D,512:512,U,512,U,512,U,256,U,128,U,64,U,32".into(),
+            camera_dist: optimal_camera_dist(TRAIN_FOCAL_PX, 128, OBJECT_RADIUS, 1.0),
+        }
+    }
+
+    /// The original `tools/train/train.sh` model at 256² with ConvGRU fusion (68.05M parameters,
+    /// notes §1.2); very likely the released checkpoint.
+    pub fn original_256() -> Self {
+        LatentFusionConfig {
+            image_size: 256,
+            voxels: 16,
+            input_depth: false,
+            pixel_encoder: "64,D,128,D,196,D,256,D,512,D,512,D,512:512,U,512,U,256".into(),
+            camera_encoder: "64,128,256".into(),
+            object_encoder: "256,256".into(),
+            fusion: FusionKind::Gru,
+            object_decoder: "none".into(),
+            camera_decoder: "256,256".into(),
+            pixel_decoder: "256,D,512,D,512:512,U,512,U,512,U,256,U,196,U,128,U,64".into(),
+            camera_dist: f64::from(default_camera_dist(256)),
+        }
+    }
+
+    /// Parses every block string and checks that widths and sizes chain up.
+    pub fn parts(&self) -> Result<ModelParts, ConfigError> {
+        if !(self.camera_dist.is_finite() && self.camera_dist > 0.0) {
+            return Err(ConfigError::CameraDist(self.camera_dist));
+        }
+        let pixel_encoder = unet("pixel_encoder", &self.pixel_encoder)?;
+        let camera_encoder = stack("camera_encoder", &self.camera_encoder)?;
+        let object_encoder = stack("object_encoder", &self.object_encoder)?;
+        let latent_channels = object_encoder.channels_out();
+        let object_decoder = match self.object_decoder.trim() {
+            "none" => StackSpec::empty(latent_channels),
+            s => stack("object_decoder", s)?,
+        };
+        let camera_decoder = stack("camera_decoder", &self.camera_decoder)?;
+        let pixel_decoder = unet("pixel_decoder", &self.pixel_decoder)?;
+        chain("object_encoder", camera_encoder.channels_out(), object_encoder.channels)?;
+        chain("object_decoder", latent_channels, object_decoder.channels)?;
+        chain("camera_decoder", object_decoder.channels_out(), camera_decoder.channels)?;
+
+        let feature_side = halving("pixel_encoder", pixel_encoder.output_side(self.image_size))?;
+        let camera_side = halving("camera_encoder", camera_encoder.output_side(feature_side))?;
+        equal_side("camera_encoder", "the camera volume's side (= voxels)", self.voxels, camera_side)?;
+        let latent_side = halving("object_encoder", object_encoder.output_side(self.voxels))?;
+        let render_side = halving("object_decoder", object_decoder.output_side(latent_side))?;
+        let projected_side = halving("camera_decoder", camera_decoder.output_side(render_side))?;
+        let image_side = halving("pixel_decoder", pixel_decoder.output_side(projected_side))?;
+        equal_side("pixel_decoder", "the rendered side (= image_size)", self.image_size, image_side)?;
+        Ok(ModelParts {
+            pixel_encoder,
+            camera_encoder,
+            object_encoder,
+            object_decoder,
+            camera_decoder,
+            pixel_decoder,
+            feature_side,
+            latent_side,
+            render_side,
+            projected_side,
+        })
+    }
+}
+
+fn stack(field: &'static str, config: &str) -> Result<StackSpec, ConfigError> {
+    StackSpec::parse(config).map_err(|source| ConfigError::Spec { field, source })
+}
+
+fn unet(field: &'static str, config: &str) -> Result<UNetSpec, ConfigError> {
+    UNetSpec::parse(config).map_err(|source| ConfigError::Spec { field, source })
+}
+
+fn chain(field: &'static str, expected: usize, found: usize) -> Result<(), ConfigError> {
+    if expected == found { Ok(()) } else { Err(ConfigError::Width { field, expected, found }) }
+}
+
+fn equal_side(field: &'static str, what: &'static str, expected: usize, found: usize) -> Result<(), ConfigError> {
+    if expected == found { Ok(()) } else { Err(ConfigError::Side { field, what, expected, found }) }
+}
+
+/// Names the field whose `D` block met an odd side.
+fn halving(field: &'static str, side: Result<usize, usize>) -> Result<usize, ConfigError> {
+    side.map_err(|side| ConfigError::Halving { field, side })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn optimal_camera_dist_matches_the_original_values() {
+        assert!((optimal_camera_dist(TRAIN_FOCAL_PX, 128, 0.5, 1.0) - 5.783).abs() < 1e-3);
+        assert!((optimal_camera_dist(TRAIN_FOCAL_PX, 256, 0.5, 0.5) - 2.854).abs() < 1e-3);
+        assert!((LatentFusionConfig::cpu_small().camera_dist - 2.854 * 4.0).abs() < 4e-3);
+    }
+
+    #[test]
+    fn presets_are_consistent_and_give_16_cubed_or_8_cubed_latents() {
+        for (config, side) in [
+            (LatentFusionConfig::smoke(), 8),
+            (LatentFusionConfig::cpu_small(), 16),
+            (LatentFusionConfig::paper_128(), 16),
+            (LatentFusionConfig::original_256(), 16),
+        ] {
+            let parts = config.parts().unwrap_or_else(|e| panic!("{config:?}: {e}"));
+            assert_eq!((parts.feature_side, parts.latent_side, parts.projected_side), (side, side, side));
+        }
+    }
+
+    #[test]
+    fn presets_round_trip_through_toml() {
+        let config = LatentFusionConfig::cpu_small();
+        let text = toml::to_string(&config).expect("serialises");
+        let back: LatentFusionConfig = toml::from_str(&text).expect("parses");
+        assert_eq!(back, config);
+        let unknown = format!("{text}\nvoxel = 3\n");
+        let err = toml::from_str::<LatentFusionConfig>(&unknown).expect_err("unknown field");
+        assert!(err.to_string().contains("voxel"), "{err}");
+    }
+
+    #[test]
+    fn inconsistent_configs_name_the_field() {
+        let mut config = LatentFusionConfig::smoke();
+        config.object_encoder = "16,8".into();
+        assert_eq!(config.parts(), Err(ConfigError::Width { field: "object_encoder", expected: 8, found: 16 }));
+        let mut config = LatentFusionConfig::smoke();
+        config.image_size = 64;
+        let err = config.parts().expect_err("feature side 16 ≠ voxels 8");
+        assert!(matches!(err, ConfigError::Side { field: "camera_encoder", expected: 8, found: 16, .. }), "{err}");
+        let mut config = LatentFusionConfig::smoke();
+        config.image_size = 36;
+        assert_eq!(config.parts(), Err(ConfigError::Halving { field: "pixel_encoder", side: 9 }));
+        let mut config = LatentFusionConfig::smoke();
+        config.pixel_decoder = "16,D,16,X".into();
+        let err = config.parts().expect_err("bad token");
+        assert!(err.to_string().starts_with("model.pixel_decoder:"), "{err}");
+    }
+}
