@@ -45,8 +45,8 @@ pub enum JobError {
 /// An object that was skipped, and why.
 #[derive(Clone, Debug, Serialize)]
 pub struct Failure {
-    /// The object's global index.
-    pub object: usize,
+    /// The object's global index (none for a texture image that failed to load).
+    pub object: Option<usize>,
     /// Where its mesh came from.
     pub source: String,
     /// The error.
@@ -144,7 +144,7 @@ impl Job {
         }
         bar.finish_and_clear();
         summary.failures.extend(self.textures.failures().into_iter().map(|(path, reason)| Failure {
-            object: usize::MAX,
+            object: None,
             source: path.display().to_string(),
             reason,
         }));
@@ -203,7 +203,7 @@ impl Job {
     ) -> Result<(String, serde_json::Value, Vec<EncodedView>), Failure> {
         let mut rng = seed::rng(shard_seed, &[g as u64, 0]);
         let (key, source, mesh) = self.object_mesh(g, &mut rng)?;
-        let fail = |reason: String| Failure { object: g, source: source.clone(), reason };
+        let fail = |reason: String| Failure { object: Some(g), source: source.clone(), reason };
         let mut mesh = mesh;
         let diameter = uniform(&mut rng, self.cfg.diameter);
         let normalization = mesh.normalize(diameter);
@@ -261,7 +261,7 @@ impl Job {
                 let path = &meshes[g % meshes.len()];
                 let source = path.display().to_string();
                 let mesh = load_mesh(path).map_err(|e| Failure {
-                    object: g,
+                    object: Some(g),
                     source: source.clone(),
                     reason: e.to_string(),
                 })?;

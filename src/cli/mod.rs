@@ -1,5 +1,6 @@
 //! Command-line interface: one subcommand per stage.
 
+mod eval_recon;
 mod generate;
 mod inspect;
 mod render;
@@ -34,6 +35,8 @@ pub enum Command {
     Inspect(inspect::InspectArgs),
     /// Train the reconstruction network on shards: checkpoints, metrics, loss plot, safetensors export.
     Train(train::TrainArgs),
+    /// Evaluate a trained network on held-out shards against the sphere and nearest-view baselines.
+    EvalRecon(eval_recon::EvalReconArgs),
 }
 
 /// Structured logs on stderr (tracing).
@@ -63,5 +66,6 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Render(args) => render::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Train(args) => train::run(args),
+        Command::EvalRecon(args) => eval_recon::run(args),
     }
 }

@@ -7,6 +7,7 @@
 pub mod blocks;
 pub mod config;
 pub mod data;
+pub mod eval;
 pub mod fusion;
 pub mod latentfusion;
 pub mod modeling;

@@ -164,24 +164,7 @@ impl ShardDataset {
 
     /// Reads and zooms one view (a crop-mode view with the full-frame K of its camera JSON).
     fn load_view(&self, reader: &ShardReader, key: &str, v: usize) -> Result<CroppedView, DataError> {
-        let view = reader.read_view(key, v)?;
-        let full_frame = match view.camera.viewport {
-            Some(_) => reader.read_camera(key, v)?.full_frame.map(|f| Intrinsics {
-                fx: f.k[0][0],
-                fy: f.k[1][1],
-                cx: f.k[0][2],
-                cy: f.k[1][2],
-                width: f.width,
-                height: f.height,
-            }),
-            None => None,
-        };
-        zoom(&view, full_frame, self.config.size, self.config.camera_dist()).map_err(|source| DataError::View {
-            shard: reader.tar_path().to_path_buf(),
-            key: key.into(),
-            view: v,
-            source,
-        })
+        load_cropped_view(reader, key, v, self.config.size, self.config.camera_dist())
     }
 
     /// The shard files, in order.
@@ -216,6 +199,35 @@ fn check_config(config: &DataConfig) -> Result<(), DataError> {
 /// FNV-1a 64-bit hash of a key (stable across runs and platforms).
 fn fnv1a(key: &str) -> u64 {
     key.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
+}
+
+/// View `v` of object `key`, zoomed to `size` x `size` with zoom distance `camera_dist` (clean, no
+/// augmentation); a crop-mode view is zoomed with the full-frame K stored in its camera JSON.
+pub fn load_cropped_view(
+    reader: &ShardReader,
+    key: &str,
+    v: usize,
+    size: u32,
+    camera_dist: f32,
+) -> Result<CroppedView, DataError> {
+    let view = reader.read_view(key, v)?;
+    let full_frame = match view.camera.viewport {
+        Some(_) => reader.read_camera(key, v)?.full_frame.map(|f| Intrinsics {
+            fx: f.k[0][0],
+            fy: f.k[1][1],
+            cx: f.k[0][2],
+            cy: f.k[1][2],
+            width: f.width,
+            height: f.height,
+        }),
+        None => None,
+    };
+    zoom(&view, full_frame, size, camera_dist).map_err(|source| DataError::View {
+        shard: reader.tar_path().to_path_buf(),
+        key: key.into(),
+        view: v,
+        source,
+    })
 }
 
 #[cfg(test)]

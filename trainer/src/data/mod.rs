@@ -27,7 +27,7 @@ pub use batch::{Batch, BatchTensors, ViewArrays, ViewTensors};
 pub use crop::{
     CropError, CroppedView, DEPTH_EPS, DEPTH_RADIUS, NetView, ViewCamera, masked_depth, normalize_depth, zoom,
 };
-pub use dataset::{Holdout, Sample, ShardDataset};
+pub use dataset::{Holdout, Sample, ShardDataset, load_cropped_view};
 pub use loader::{DataCursor, Loader, build_batch};
 pub use masks::MaskNoise;
 pub use planar::{Filter, Planar, resample};

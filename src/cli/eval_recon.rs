@@ -1,0 +1,61 @@
+//! `latentfusion eval-recon`: depth and mask of held-out objects rendered from N reference views,
+//! against the sphere and nearest-view baselines (issue 3 §5); writes `report.json` and
+//! `predictions.png`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use latentfusion_trainer::eval::{EvalOptions, eval_recon};
+
+/// Evaluates every object of `--data`: pass held-out shards (e.g. `generate` with another --seed).
+#[derive(Args, Debug)]
+pub struct EvalReconArgs {
+    /// A run directory (its latest checkpoint, else its model.safetensors; config.json), a
+    /// .safetensors export (config.json or <stem>.toml next to it) or a .bpk checkpoint record
+    /// (RUN/checkpoint/model-N.bpk with RUN/config.json).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Folder of shard-NNNNNN.tar files; every object in it is evaluated.
+    #[arg(long)]
+    data: PathBuf,
+    /// Output folder for report.json and predictions.png.
+    #[arg(long)]
+    out: PathBuf,
+    /// Reference views per object, chosen by farthest-point sampling of the camera positions from view 0.
+    #[arg(long, default_value_t = 8)]
+    ref_views: usize,
+    /// Model config overriding the checkpoint's (a TOML with [model], or a run's config.json).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Evaluate only the first K objects.
+    #[arg(long)]
+    objects: Option<usize>,
+}
+
+/// Runs the evaluation and prints the means.
+pub fn run(args: EvalReconArgs) -> anyhow::Result<()> {
+    let options = EvalOptions {
+        checkpoint: args.checkpoint,
+        config: args.config,
+        data: args.data,
+        out: args.out,
+        ref_views: args.ref_views,
+        objects: args.objects,
+    };
+    let report = eval_recon(&options).with_context(|| format!("evaluating {}", options.checkpoint.display()))?;
+    let (s, n) = (report.baselines.sphere, report.baselines.nearest_view);
+    println!(
+        "{} objects, {} reference views: depth L1 {:.4} d, mask IoU {:.4} (sphere {:.4} d, {:.4}; nearest view {:.4} d, {:.4}); {}",
+        report.objects,
+        report.ref_views,
+        report.model.depth_l1,
+        report.model.mask_iou,
+        s.depth_l1,
+        s.mask_iou,
+        n.depth_l1,
+        n.mask_iou,
+        options.out.join("report.json").display()
+    );
+    Ok(())
+}

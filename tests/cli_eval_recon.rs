@@ -1,0 +1,82 @@
+//! End-to-end test of `latentfusion eval-recon` as the README runs it: generate a tiny smoke
+//! dataset, train configs/smoke.toml for a few steps, evaluate the run directory and its `.bpk`
+//! checkpoint, and check report.json and predictions.png.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_latentfusion"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("--quiet");
+    c
+}
+
+fn ok(out: Output) -> String {
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "command failed: {text}");
+    text
+}
+
+fn eval(checkpoint: &Path, data: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut c = bin();
+    c.args(["eval-recon", "--checkpoint"]).arg(checkpoint).arg("--data").arg(data).arg("--out").arg(out);
+    c.args(["--ref-views", "3"]).args(extra).output().unwrap()
+}
+
+fn report(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap()
+}
+
+fn metric(v: &serde_json::Value) -> (f64, f64) {
+    let (l1, iou) = (v["depth_l1"].as_f64().unwrap(), v["mask_iou"].as_f64().unwrap());
+    assert!(l1.is_finite() && l1 >= 0.0 && (0.0..=1.0).contains(&iou), "{v}");
+    (l1, iou)
+}
+
+#[test]
+fn eval_recon_reports_the_network_and_both_baselines() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run, out) = (tmp.path().join("data"), tmp.path().join("run"), tmp.path().join("eval"));
+    let config = ["--config", "configs/smoke.toml"];
+    // 8 views: the smoke config trains on 4 input + 4 target views per object.
+    ok(bin()
+        .arg("generate")
+        .args(config)
+        .args(["--objects", "4", "--views", "8", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap());
+    let mut train = bin();
+    train.arg("train").args(config).args(["--steps", "5", "--data"]).arg(&data).arg("--out").arg(&run);
+    ok(train.output().unwrap());
+
+    let text = ok(eval(&run, &data, &out, &[]));
+    assert!(text.contains("4 objects, 3 reference views"), "{text}");
+    let r = report(&out);
+    assert_eq!((r["objects"].as_u64(), r["ref_views"].as_u64()), (Some(4), Some(3)));
+    metric(&r);
+    let sphere = metric(&r["baselines"]["sphere"]);
+    metric(&r["baselines"]["nearest_view"]);
+    // The bounding sphere covers each object: a decent but imperfect silhouette.
+    assert!(sphere.1 > 0.2 && sphere.1 < 1.0, "{r}");
+    let objects = r["per_object"].as_array().unwrap();
+    assert_eq!(objects.len(), 4);
+    for o in objects {
+        metric(o);
+        assert_eq!(o["target_views"].as_u64(), Some(5));
+        assert_eq!(o["reference_views"][0].as_u64(), Some(0), "farthest-point sampling starts at view 0");
+        assert!((0.5..=1.0).contains(&o["diameter"].as_f64().unwrap()));
+    }
+    assert!(image::open(out.join("predictions.png")).is_ok());
+
+    // The checkpoint record of the last step is the same model; --objects picks the first ones.
+    let bpk = run.join("checkpoint/model-5.bpk");
+    ok(eval(&bpk, &data, &tmp.path().join("bpk"), &["--objects", "2"]));
+    let r2 = report(&tmp.path().join("bpk"));
+    assert_eq!(r2["objects"].as_u64(), Some(2));
+    assert_eq!(r2["per_object"][1]["depth_l1"], r["per_object"][1]["depth_l1"]);
+
+    let missing = eval(&tmp.path().join("nowhere"), &data, &out, &[]);
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nowhere"));
+}

@@ -1,0 +1,263 @@
+//! The evaluation loop: per object, the reference views (farthest-point sampling), the network's
+//! depth and mask at the other views, both baselines on the same views, the metrics, and a few
+//! grid rows; then `report.json` and `predictions.png`.
+
+use std::path::PathBuf;
+
+use burn::tensor::{Device, Tensor};
+use glam::Mat3;
+use latentfusion_core::{Camera, Rigid};
+
+use super::EvalError;
+use super::baselines::{CropCamera, reproject, sphere};
+use super::load::{EvalObject, ObjectSource, load_model};
+use super::metrics::{DepthMask, Metrics, denormalize_depth, view_metrics};
+use super::report::{Baselines, GridRow, ObjectReport, Report, predictions_grid, write_png};
+use super::select::{farthest_point_sampling, nearest_in_rotation};
+use crate::data::{CroppedView, NetView, ViewArrays};
+use crate::latentfusion::LatentFusion;
+use crate::train::worker_devices;
+use crate::transform::CameraBatch;
+
+/// Target views rendered per forward pass.
+const RENDER_CHUNK: usize = 8;
+/// Objects and target views per object shown in `predictions.png`.
+const GRID_OBJECTS: usize = 4;
+const GRID_VIEWS: usize = 3;
+
+/// What to evaluate.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    /// Run directory, `.safetensors` or `.bpk` (see [`super::load_model`]).
+    pub checkpoint: PathBuf,
+    /// Overrides the model config found with the checkpoint.
+    pub config: Option<PathBuf>,
+    /// Shard folder of the (held-out) objects.
+    pub data: PathBuf,
+    /// Output folder for `report.json` and `predictions.png`.
+    pub out: PathBuf,
+    /// Reference views per object (N).
+    pub ref_views: usize,
+    /// Evaluate only the first this many objects.
+    pub objects: Option<usize>,
+}
+
+/// Runs the evaluation and writes its outputs; returns the report.
+pub fn eval_recon(options: &EvalOptions) -> Result<Report, EvalError> {
+    if options.ref_views == 0 {
+        return Err(EvalError::Options("--ref-views must be at least 1".into()));
+    }
+    let device = worker_devices(1).swap_remove(0);
+    let loaded = load_model(&options.checkpoint, options.config.as_deref(), &device)?;
+    let source = ObjectSource::open(&options.data)?;
+    let count = options.objects.unwrap_or(usize::MAX).min(source.len());
+    let (size, dist) = (loaded.config.image_size, loaded.config.camera_dist as f32);
+    let (mut per_object, mut rows) = (Vec::with_capacity(count), Vec::new());
+    for i in 0..count {
+        let object = source.load(i, size as u32, dist)?;
+        let (report, object_rows) =
+            evaluate_object(&loaded.model, &object, options.ref_views, loaded.config.input_depth, &device)?;
+        tracing::info!(key = %object.key, depth_l1 = report.model.depth_l1, mask_iou = report.model.mask_iou, "evaluated");
+        per_object.push(report);
+        if i < GRID_OBJECTS {
+            rows.extend(object_rows.into_iter().take(GRID_VIEWS));
+        }
+    }
+    std::fs::create_dir_all(&options.out).map_err(|source| EvalError::Io { path: options.out.clone(), source })?;
+    let report = Report::new(per_object, options.ref_views, &loaded.weights, &options.data, size);
+    report.write(&options.out)?;
+    write_png(&predictions_grid(&rows, size), &options.out.join("predictions.png"))?;
+    Ok(report)
+}
+
+/// The metrics of one object (means over its target views) and a grid row per target view.
+pub fn evaluate_object(
+    model: &LatentFusion,
+    object: &EvalObject,
+    ref_views: usize,
+    input_depth: bool,
+    device: &Device,
+) -> Result<(ObjectReport, Vec<GridRow>), EvalError> {
+    let views = &object.views;
+    if views.len() <= ref_views {
+        let reason =
+            format!("{} views, but {ref_views} reference views and at least one target are needed", views.len());
+        return Err(EvalError::Object { shard: object.shard.clone(), key: object.key.clone(), reason });
+    }
+    let size = views[0].mask.width;
+    let positions: Vec<_> = views.iter().map(|v| v.camera.camera_from_object.inverse().translation).collect();
+    let refs = farthest_point_sampling(&positions, ref_views);
+    let targets: Vec<&CroppedView> = (0..views.len()).filter(|v| !refs.contains(v)).map(|v| &views[v]).collect();
+    let predicted = predict(
+        model,
+        &refs.iter().map(|&r| NetView::clean(&views[r])).collect::<Vec<_>>(),
+        &targets,
+        input_depth,
+        device,
+    )?;
+    let ref_poses: Vec<Rigid> = refs.iter().map(|&r| views[r].camera.camera_from_object).collect();
+    let camera = |v: &CroppedView| CropCamera::of(&v.camera, size as u32);
+    let (mut model_m, mut sphere_m, mut nearest_m, mut rows) = (vec![], vec![], vec![], vec![]);
+    for (target, predicted) in targets.iter().zip(predicted) {
+        let nearest = &views[refs[nearest_in_rotation(&target.camera.camera_from_object, &ref_poses).unwrap_or(0)]];
+        let to = camera(target);
+        let row = GridRow {
+            reference: nearest.color.clone(),
+            t_z: target.camera.camera_from_object.translation.z,
+            diameter: object.diameter,
+            truth: DepthMask::from_crop(target),
+            predicted,
+            sphere: sphere(&to, 0.5 * object.diameter),
+            nearest_view: reproject(&DepthMask::from_crop(nearest), &camera(nearest), &to),
+        };
+        let score = |m: &DepthMask| view_metrics(m, &row.truth, row.t_z, row.diameter);
+        model_m.push(score(&row.predicted));
+        sphere_m.push(score(&row.sphere));
+        nearest_m.push(score(&row.nearest_view));
+        rows.push(row);
+    }
+    let report = ObjectReport {
+        key: object.key.clone(),
+        shard: object.shard.display().to_string(),
+        diameter: object.diameter,
+        reference_views: refs,
+        target_views: targets.len(),
+        model: Metrics::mean(&model_m),
+        baselines: Baselines { sphere: Metrics::mean(&sphere_m), nearest_view: Metrics::mean(&nearest_m) },
+    };
+    Ok((report, rows))
+}
+
+/// The network's depth (units) and mask (sigmoid > 0.5) at `targets`, from the latent object of
+/// the clean reference views `refs` (no canonical rotation, no augmentation).
+fn predict(
+    model: &LatentFusion,
+    refs: &[NetView],
+    targets: &[&CroppedView],
+    input_depth: bool,
+    device: &Device,
+) -> Result<Vec<DepthMask>, EvalError> {
+    let size = targets.first().map_or(0, |v| v.mask.width);
+    let input = ViewArrays::stack(&[refs], size, Mat3::IDENTITY).to_tensors(device);
+    let depth = input_depth.then(|| input.depth.clone());
+    let latent = model.encode(input.color, input.mask, depth, &input.camera); // [1, C, N, N, N]
+    let mut out = Vec::with_capacity(targets.len());
+    for chunk in targets.chunks(RENDER_CHUNK) {
+        let cameras: Vec<Camera> =
+            chunk.iter().map(|v| Camera::new(v.camera.intrinsics, v.camera.camera_from_object)).collect();
+        let viewports: Vec<_> = chunk.iter().map(|v| v.camera.viewport).collect();
+        let rendered =
+            model.render(latent.clone(), &CameraBatch::from_cameras(&cameras, &viewports, device), chunk.len());
+        let (depth, logits) = (values(rendered.depth)?, values(rendered.mask_logits)?); // [V, 1, S, S] each
+        let area = size * size;
+        for (k, view) in chunk.iter().enumerate() {
+            let t_z = view.camera.camera_from_object.translation.z;
+            let plane = k * area..(k + 1) * area;
+            out.push(DepthMask {
+                depth: depth[plane.clone()].iter().map(|&d| denormalize_depth(d, t_z)).collect(),
+                mask: logits[plane].iter().map(|&l| l > 0.0).collect(),
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn values(t: Tensor<4>) -> Result<Vec<f32>, EvalError> {
+    t.into_data().convert::<f32>().try_into_vec::<f32>().map_err(|e| EvalError::Output(format!("{e:?}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::super::fixtures::write_spheres;
+    use super::*;
+    use crate::config::LatentFusionConfig;
+    use crate::train::{RunConfig, TrainConfig, export_safetensors, init_model};
+
+    fn smoke() -> LatentFusionConfig {
+        LatentFusionConfig::smoke()
+    }
+
+    fn load(dir: &Path, i: usize) -> EvalObject {
+        let config = smoke();
+        ObjectSource::open(dir).unwrap().load(i, config.image_size as u32, config.camera_dist as f32).unwrap()
+    }
+
+    #[test]
+    fn sphere_baseline_is_perfect_on_a_sphere_object() {
+        let dir = tempfile::tempdir().unwrap();
+        write_spheres(dir.path(), &smoke(), 1, 7);
+        let object = load(dir.path(), 0);
+        assert!((0.5..1.0).contains(&object.diameter));
+        let device = Device::flex();
+        let model = init_model(&smoke(), 1, &device).unwrap();
+        let (report, rows) = evaluate_object(&model, &object, 3, false, &device).unwrap();
+        assert_eq!((report.target_views, rows.len(), report.reference_views[0]), (4, 4, 0));
+        let sphere = report.baselines.sphere;
+        // Only the 16-bit depth quantisation (≤ 1e-4 / 2 units) separates it from the truth.
+        assert!(sphere.depth_l1 < 2e-4 && sphere.mask_iou == 1.0, "{sphere:?}");
+        // The reprojected nearest view is a partial sphere: worse, but not unrelated.
+        let nearest = report.baselines.nearest_view;
+        assert!(nearest.mask_iou > 0.2 && nearest.mask_iou < 1.0 && nearest.depth_l1 > sphere.depth_l1, "{nearest:?}");
+        for m in [report.model, nearest] {
+            assert!(m.depth_l1.is_finite() && m.depth_l1 >= 0.0 && (0.0..=1.0).contains(&m.mask_iou), "{m:?}");
+        }
+    }
+
+    #[test]
+    fn eval_recon_loads_an_export_and_writes_report_and_grid() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (data, model_dir, out) = (tmp.path().join("data"), tmp.path().join("model"), tmp.path().join("out"));
+        write_spheres(&data, &smoke(), 2, 5);
+        let device = Device::flex();
+        let model = init_model(&smoke(), 7, &device).unwrap();
+        std::fs::create_dir_all(&model_dir).unwrap();
+        export_safetensors(&model, &model_dir.join("model.safetensors")).unwrap();
+        let config = RunConfig { model: smoke(), train: TrainConfig::default() };
+        std::fs::write(model_dir.join("config.json"), serde_json::to_vec(&config).unwrap()).unwrap();
+        let options = EvalOptions {
+            checkpoint: model_dir.join("model.safetensors"),
+            config: None,
+            data: data.clone(),
+            out: out.clone(),
+            ref_views: 2,
+            objects: None,
+        };
+        let report = eval_recon(&options).unwrap();
+        assert_eq!((report.objects, report.ref_views, report.per_object.len()), (2, 2, 2));
+        // The loaded weights are the exported ones: the same metrics as the model in memory.
+        let (direct, _) = evaluate_object(&model, &load(&data, 1), 2, false, &device).unwrap();
+        assert_eq!(report.per_object[1], direct);
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        assert_eq!(json["per_object"][1]["key"], "sphere1");
+        assert!(json["baselines"]["sphere"]["depth_l1"].as_f64().unwrap() < 2e-4);
+        let grid = image::open(out.join("predictions.png")).unwrap();
+        assert_eq!(grid.height(), 2 * 3 * 34 - 2, "two objects × three target views");
+        // The run directory of the export works too, and one object can be picked.
+        let first = eval_recon(&EvalOptions { checkpoint: model_dir, objects: Some(1), ..options }).unwrap();
+        assert_eq!((first.objects, &first.per_object[0]), (1, &report.per_object[0]));
+    }
+
+    #[test]
+    fn unusable_inputs_are_errors_naming_the_object_or_file() {
+        let dir = tempfile::tempdir().unwrap();
+        write_spheres(dir.path(), &smoke(), 1, 3);
+        let device = Device::flex();
+        let model = init_model(&smoke(), 1, &device).unwrap();
+        let err = evaluate_object(&model, &load(dir.path(), 0), 3, false, &device).unwrap_err().to_string();
+        assert!(err.contains("sphere0") && err.contains("3 views"), "{err}");
+        let options = EvalOptions {
+            checkpoint: dir.path().join("nothing.safetensors"),
+            config: None,
+            data: dir.path().into(),
+            out: dir.path().join("out"),
+            ref_views: 1,
+            objects: None,
+        };
+        let err = eval_recon(&options).unwrap_err().to_string();
+        assert!(err.contains("nothing.safetensors"), "{err}");
+        let err = eval_recon(&EvalOptions { checkpoint: dir.path().into(), ..options }).unwrap_err().to_string();
+        assert!(err.contains("state.json or model.safetensors"), "{err}");
+    }
+}
