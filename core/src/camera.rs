@@ -260,11 +260,6 @@ impl Camera {
             serde_json::from_str(&text).map_err(|source| CameraError::Json { path: name.clone(), source })?;
         Camera::from_json(&json, &name)
     }
-
-    /// Camera position in object coordinates.
-    pub fn position_in_object(&self) -> Vec3 {
-        self.camera_from_object.inverse().translation
-    }
 }
 
 #[cfg(test)]
