@@ -2,29 +2,10 @@
 //! and the issues write them: determinism, resume after an interruption, scheduler variables, errors.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_latentfusion"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("--quiet");
-    for var in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_MIN",
-        "JOB_COMPLETION_INDEX",
-        "OMPI_COMM_WORLD_RANK",
-        "OMPI_COMM_WORLD_SIZE",
-    ] {
-        c.env_remove(var);
-    }
-    c
-}
-
-fn ok(out: Output) -> String {
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "command failed: {text}");
-    text
-}
+mod common;
+use common::{bin, ok};
 
 /// configs/smoke.toml with shards of 2 objects, next to `out`.
 fn smoke_config(out: &Path) -> PathBuf {

@@ -3,19 +3,10 @@
 //! 10% of steps below 0.7× the first 10%), the run directory, and `--resume`.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_latentfusion"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("--quiet");
-    c
-}
-
-fn ok(out: Output) -> String {
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "command failed: {text}");
-    text
-}
+mod common;
+use common::{bin, ok};
 
 fn train(data: &Path, run: &Path, extra: &[&str]) -> Output {
     let mut c = bin();
