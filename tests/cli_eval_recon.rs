@@ -67,6 +67,13 @@ fn eval_recon_reports_the_network_and_both_baselines() {
     assert_eq!(r2["objects"].as_u64(), Some(2));
     assert_eq!(r2["per_object"][1]["depth_l1"], r["per_object"][1]["depth_l1"]);
 
+    // Without --checkpoint, $LATENTFUSION_MODEL names the model (before models/default.safetensors).
+    let env_out = tmp.path().join("env");
+    let mut by_env = bin();
+    by_env.env("LATENTFUSION_MODEL", &bpk).args(["eval-recon", "--data"]).arg(&data).arg("--out").arg(&env_out);
+    ok(by_env.args(["--ref-views", "3", "--objects", "2"]).output().unwrap());
+    assert_eq!(report(&env_out)["per_object"][1]["depth_l1"], r["per_object"][1]["depth_l1"]);
+
     let missing = eval(&tmp.path().join("nowhere"), &data, &out, &[]);
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("nowhere"));

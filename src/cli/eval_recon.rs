@@ -8,14 +8,17 @@ use anyhow::Context;
 use clap::Args;
 use latentfusion_trainer::eval::{EvalOptions, eval_recon};
 
+use super::model::resolve_checkpoint;
+
 /// Evaluates every object of `--data`: pass held-out shards (e.g. `generate` with another --seed).
 #[derive(Args, Debug)]
 pub struct EvalReconArgs {
     /// A run directory (its latest checkpoint, else its model.safetensors; config.json), a
     /// .safetensors export (config.json or <stem>.toml next to it) or a .bpk checkpoint record
-    /// (RUN/checkpoint/model-N.bpk with RUN/config.json).
+    /// (RUN/checkpoint/model-N.bpk with RUN/config.json). Default: $LATENTFUSION_MODEL, else
+    /// models/default.safetensors.
     #[arg(long)]
-    checkpoint: PathBuf,
+    checkpoint: Option<PathBuf>,
     /// Folder of shard-NNNNNN.tar files; every object in it is evaluated.
     #[arg(long)]
     data: PathBuf,
@@ -36,7 +39,7 @@ pub struct EvalReconArgs {
 /// Runs the evaluation and prints the means.
 pub fn run(args: EvalReconArgs) -> anyhow::Result<()> {
     let options = EvalOptions {
-        checkpoint: args.checkpoint,
+        checkpoint: resolve_checkpoint(args.checkpoint)?,
         config: args.config,
         data: args.data,
         out: args.out,

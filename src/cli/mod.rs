@@ -3,6 +3,7 @@
 mod eval_recon;
 mod generate;
 mod inspect;
+mod model;
 mod render;
 mod train;
 

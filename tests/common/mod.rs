@@ -14,6 +14,7 @@ pub fn bin() -> Command {
         }
     }
     c.env_remove("SLURM_ARRAY_TASK_MIN");
+    c.env_remove("LATENTFUSION_MODEL");
     c
 }
 

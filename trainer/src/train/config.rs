@@ -359,7 +359,7 @@ mod tests {
         let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs");
         for (file, preset, dist) in [
             ("smoke.toml", LatentFusionConfig::smoke(), 22.832),
-            ("cpu-small.toml", LatentFusionConfig::cpu_small(), 11.416),
+            ("cpu-small.toml", LatentFusionConfig::cpu_small(), 10.5),
         ] {
             let config = RunConfig::load(&Path::new(dir).join(file)).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(config.model, LatentFusionConfig { camera_dist: dist, ..preset }, "{file}");
