@@ -75,6 +75,20 @@ pub fn zoom_viewports(k: &Intrinsics, translation: Tensor<2>, size: usize, camer
     Tensor::cat(vec![cx.clone() - half.clone(), cy.clone() - half.clone(), cx + half.clone(), cy + half], 1)
 }
 
+/// The cameras of `poses` with full-frame K and the renderer's zoom viewports (recomputed from t).
+pub fn zoomed_cameras(k: &Intrinsics, poses: &PoseBatch, renderer: &dyn PoseRenderer) -> CameraBatch {
+    let device = poses.translation.device();
+    let b = poses.len();
+    let viewport = zoom_viewports(k, poses.translation.clone(), renderer.size(), renderer.camera_dist());
+    let k: Vec<f32> = (0..b).flat_map(|_| k.k().into_iter().flatten()).collect();
+    CameraBatch {
+        intrinsics: Tensor::from_data(TensorData::new(k, [b, 3, 3]), &device),
+        rotation: poses.rotation.clone(),
+        translation: poses.translation.clone(),
+        viewport,
+    }
+}
+
 /// The query's targets in the frame, each `[1, 1, R, R]`.
 #[derive(Clone, Debug)]
 pub struct FrameTarget {
@@ -147,24 +161,17 @@ impl ScoringFrame {
     /// Renders `poses` (zoom viewports recomputed from their translations, as the original's coarse
     /// stage does) and resamples depth and mask into the frame, differentiably in the poses.
     pub fn predict(&self, renderer: &dyn PoseRenderer, poses: &PoseBatch) -> FramePrediction {
-        let device = poses.translation.device();
         let b = poses.len();
-        let s = renderer.size();
-        let viewport = zoom_viewports(&self.intrinsics, poses.translation.clone(), s, renderer.camera_dist());
-        let k: Vec<f32> = (0..b).flat_map(|_| self.intrinsics.k().into_iter().flatten()).collect();
-        let cameras = CameraBatch {
-            intrinsics: Tensor::from_data(TensorData::new(k, [b, 3, 3]), &device),
-            rotation: poses.rotation.clone(),
-            translation: poses.translation.clone(),
-            viewport: viewport.clone(),
-        };
+        let cameras = zoomed_cameras(&self.intrinsics, poses, renderer);
+        let viewport = cameras.viewport.clone();
         let rendered = renderer.render(&cameras);
         let t_z = poses.translation.clone().narrow(1, 2, 1).reshape([b, 1, 1, 1]);
         let z = rendered.depth.clone().mul_scalar(DEPTH_RADIUS + DEPTH_EPS) + t_z;
         let grid = self.crop_grid(viewport); // [B, 1, R, R, 3]
         let inside = grid.clone().detach().narrow(4, 0, 2).abs().lower_equal_elem(1.0).float().min_dim(4); // [B, 1, R, R, 1]
         let inside = inside.reshape([b, 1, self.size, self.size]);
-        let uncrop = |x: Tensor<4>| grid_sample_3d(x.unsqueeze_dim(2), grid.clone()).reshape([b, 1, self.size, self.size]);
+        let uncrop =
+            |x: Tensor<4>| grid_sample_3d(x.unsqueeze_dim(2), grid.clone()).reshape([b, 1, self.size, self.size]);
         let mask = uncrop(burn::tensor::activation::sigmoid(rendered.mask_logits.clone())) * inside.clone();
         let depth = uncrop(z) * mask.clone();
         FramePrediction { depth, mask, rendered }

@@ -9,9 +9,14 @@
 #![warn(missing_docs)]
 
 pub mod coarse;
+pub mod config;
+pub mod estimate;
+pub mod evaluate;
 pub mod frame;
+pub mod latent;
 pub mod losses;
 pub mod metrics;
+pub mod overlay;
 pub mod query;
 pub mod readers;
 pub mod refine;

@@ -1,9 +1,13 @@
 //! Command-line interface: one subcommand per stage.
 
+mod estimate;
 mod eval_recon;
+mod evaluate;
 mod generate;
 mod inspect;
+mod metrics;
 mod model;
+mod register;
 mod render;
 mod train;
 
@@ -38,6 +42,14 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained network on held-out shards against the sphere and nearest-view baselines.
     EvalRecon(eval_recon::EvalReconArgs),
+    /// Encode an object's reference views into a latent object file (once per object).
+    Register(register::RegisterArgs),
+    /// Estimate a registered object's pose in one RGB-D image with its mask: POSE.json and an overlay PNG.
+    Estimate(estimate::EstimateArgs),
+    /// Estimate and score poses over a BOP, MOPED or shard dataset: tables, curves, results.csv, metrics.json.
+    Evaluate(evaluate::EvaluateArgs),
+    /// Score a BOP results CSV against a BOP dataset: ADD(-S), Proj.2D, (5°, 5 cm), AUCs, MSSD/MSPD AR.
+    Metrics(metrics::MetricsArgs),
 }
 
 /// Structured logs on stderr (tracing).
@@ -68,5 +80,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Inspect(args) => inspect::run(args),
         Command::Train(args) => train::run(args),
         Command::EvalRecon(args) => eval_recon::run(args),
+        Command::Register(args) => register::run(args),
+        Command::Estimate(args) => estimate::run(args),
+        Command::Evaluate(args) => evaluate::run(args),
+        Command::Metrics(args) => metrics::run(args),
     }
 }

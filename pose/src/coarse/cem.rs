@@ -1,0 +1,222 @@
+//! The cross-entropy method over 6-D pose parameters [t, ω = log q] (original
+//! `CrossEntropyPoseEstimator`): a mixture fitted to lattice rotations at the initial translation,
+//! then per iteration draws from the blend of the previous and current mixture plus Gaussian noise,
+//! their three 180° flips, scoring in one frame, an exponentially shrinking elite set and a refit.
+
+use burn::tensor::Device;
+use glam::{Quat, Vec3};
+use latentfusion_core::Rigid;
+use latentfusion_core::rotation::{qexp, qlog};
+use latentfusion_core::seed;
+use rand::Rng;
+
+use super::Candidate;
+use super::config::{CoarseConfig, ConfigError};
+use super::gmm::{Gmm, standard_normal};
+use super::init::{InitError, initial_translation};
+use super::lattice::{LatticeOptions, evenly_distributed_quats};
+use crate::frame::{FrameTarget, PoseBatch, ScoringFrame, values};
+use crate::losses::{LossWeights, frame_losses};
+use crate::query::Query;
+use crate::renderer::PoseRenderer;
+
+/// The search's parameters of one pose: translation then log-quaternion.
+type Params = [f64; 6];
+
+/// Random streams of the search under the config's seed.
+const LATTICE_STREAM: u64 = 0;
+const FIT_STREAM: u64 = 1;
+const SAMPLE_STREAM: u64 = 2;
+
+/// Why the coarse search could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum CoarseError {
+    /// The config is unusable.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// No initial translation: the query's mask or depth is empty.
+    #[error(transparent)]
+    Init(#[from] InitError),
+}
+
+/// The elite count at iteration `step` of `num_steps` (original `ExponentialScheduler`): decays
+/// exponentially from `initial` at step 0 to `last` at step `num_steps − 1`, rounded down.
+pub fn elite_count(initial: usize, last: usize, num_steps: usize, step: usize) -> usize {
+    if step + 1 >= num_steps {
+        return if num_steps <= 1 { initial } else { last };
+    }
+    let ratio = last as f64 / initial as f64;
+    let value = initial as f64 * ratio.powf(step as f64 / (num_steps - 1) as f64);
+    (value + 1e-9).floor() as usize
+}
+
+/// The best `config.ranking_size` poses seen by the cross-entropy search for `query`, sorted by loss.
+/// Deterministic for `config.seed`.
+pub fn coarse_search(
+    renderer: &dyn PoseRenderer,
+    query: &Query,
+    config: &CoarseConfig,
+) -> Result<Vec<Candidate>, CoarseError> {
+    config.validate()?;
+    let t0 = initial_translation(query)?;
+    let scorer = Scorer::new(renderer, query, t0, config);
+    Ok(cross_entropy(|poses| scorer.score(poses), t0, config))
+}
+
+/// The cross-entropy method from lattice rotations at `t0`, with `score` giving one loss per pose.
+/// `config` must be valid ([`CoarseConfig::validate`]).
+pub fn cross_entropy(score: impl Fn(&[Rigid]) -> Vec<f32>, t0: Vec3, config: &CoarseConfig) -> Vec<Candidate> {
+    let options = LatticeOptions { upright: config.init_upright, hemisphere: config.init_hemisphere };
+    let mut rng = seed::rng(config.seed, &[LATTICE_STREAM]);
+    let lattice = evenly_distributed_quats(config.num_gmm_components * config.num_samples, &mut rng, options);
+    let params: Vec<Params> = lattice.iter().map(|&q| to_params(&Rigid::from_quat(q, t0))).collect();
+    let mut gmm = fit(&params, config, 0);
+    let mut previous: Option<Gmm<6>> = None;
+    let mut ranking: Vec<Candidate> = Vec::new();
+    for step in 0..config.num_iters {
+        let blend = previous.as_ref().map(|p| Gmm::blend(p, &gmm, config.learning_rate as f64));
+        let mut rng = seed::rng(config.seed, &[SAMPLE_STREAM, step as u64]);
+        let poses = sample_poses(blend.as_ref().unwrap_or(&gmm), config, &mut rng);
+        let losses = score(&poses);
+        let scored = sorted(poses.into_iter().zip(losses).map(|(pose, loss)| Candidate { pose, loss }).collect());
+        let elites = elite_count(config.num_samples, config.num_elites, config.num_iters, step).min(scored.len());
+        let elite_params: Vec<Params> = scored[..elites].iter().map(|c| to_params(&c.pose)).collect();
+        previous = Some(std::mem::replace(&mut gmm, fit(&elite_params, config, step + 1)));
+        tracing::debug!(step, elites, best = scored[0].loss, "coarse search iteration");
+        if std::env::var("LF_TRACE").is_ok() {
+            let w: Vec<String> = gmm.weights.iter().zip(&gmm.means).map(|(w, m)| format!("{w:.2}:{:.2},{:.2},{:.2}", m[3], m[4], m[5])).collect();
+            eprintln!("step {step} best {:.4} elite {:.4} t {:?} q {:?} gmm {}", scored[0].loss, scored[elites - 1].loss, scored[0].pose.translation, qlog(scored[0].pose.quat()), w.join(" "));
+        }
+        ranking.extend(scored);
+        ranking = sorted(ranking);
+        ranking.truncate(config.ranking_size);
+    }
+    ranking
+}
+
+fn fit(params: &[Params], config: &CoarseConfig, step: usize) -> Gmm<6> {
+    Gmm::fit(params, config.num_gmm_components, &mut seed::rng(config.seed, &[FIT_STREAM, step as u64]))
+}
+
+/// Candidates sorted by loss, NaN last; ties keep their order.
+fn sorted(mut candidates: Vec<Candidate>) -> Vec<Candidate> {
+    let key = |c: &Candidate| if c.loss.is_nan() { f32::INFINITY } else { c.loss };
+    candidates.sort_by(|a, b| key(a).total_cmp(&key(b)));
+    candidates
+}
+
+fn to_params(pose: &Rigid) -> Params {
+    let (t, w) = (pose.translation, qlog(pose.quat()));
+    [t.x, t.y, t.z, w.x, w.y, w.z].map(f64::from)
+}
+
+fn from_params(p: &Params) -> Rigid {
+    let v = |i: usize| Vec3::new(p[i] as f32, p[i + 1] as f32, p[i + 2] as f32);
+    Rigid::from_quat(qexp(v(3)), v(0))
+}
+
+/// Draws from `gmm` with noise N(0, σ_t²) on t and N(0, σ_ω²) on ω, followed (when flipping) by the
+/// same draws rotated 180° about the object's z, y and x axes.
+fn sample_poses(gmm: &Gmm<6>, config: &CoarseConfig, rng: &mut impl Rng) -> Vec<Rigid> {
+    let sigma = |i: usize| if i < 3 { config.translation_std } else { config.quaternion_std } as f64;
+    let draws: Vec<Rigid> = (0..config.draws_per_iter())
+        .map(|_| {
+            let mut p = gmm.sample(rng);
+            p.iter_mut().enumerate().for_each(|(i, x)| *x += sigma(i) * standard_normal(rng));
+            from_params(&p)
+        })
+        .collect();
+    if !config.sample_flipped {
+        return draws;
+    }
+    let flips = [Vec3::Z, Vec3::Y, Vec3::X].map(|axis| Quat::from_axis_angle(axis, std::f32::consts::PI));
+    let flipped = flips.iter().flat_map(|f| draws.iter().map(move |d| Rigid::from_quat(d.quat() * *f, d.translation)));
+    draws.iter().copied().chain(flipped).collect()
+}
+
+/// Renders and scores candidate poses in one frame around the initial translation.
+struct Scorer<'a> {
+    renderer: &'a dyn PoseRenderer,
+    frame: ScoringFrame,
+    target: FrameTarget,
+    weights: LossWeights,
+    batch_size: usize,
+    device: Device,
+}
+
+impl<'a> Scorer<'a> {
+    fn new(renderer: &'a dyn PoseRenderer, query: &Query, t0: Vec3, config: &CoarseConfig) -> Scorer<'a> {
+        // ScoringFrame sizes its window from a zoom box of `frame_size` px; scale the margin so the
+        // window is `frame_margin` × the renderer's crop.
+        let margin = config.frame_margin * renderer.size() as f32 / config.frame_size as f32;
+        let frame = ScoringFrame::new(query, t0, config.frame_size, renderer.camera_dist(), margin);
+        let device = Device::flex();
+        let target = frame.target(&device);
+        Scorer { renderer, frame, target, weights: config.weights, batch_size: config.batch_size, device }
+    }
+
+    /// The loss of each pose, scored `batch_size` at a time.
+    fn score(&self, poses: &[Rigid]) -> Vec<f32> {
+        poses
+            .chunks(self.batch_size)
+            .flat_map(|chunk| {
+                let batch = PoseBatch::from_poses(chunk, &self.device);
+                let pred = self.frame.predict(self.renderer, &batch);
+                values(frame_losses(&pred, &self.target, &self.weights))
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn elite_schedule_decays_exponentially() {
+        let counts: Vec<usize> = (0..10).map(|s| elite_count(128, 48, 10, s)).collect();
+        // 128 · 0.375^(s/9), floored.
+        assert_eq!(counts, vec![128, 114, 102, 92, 82, 74, 66, 59, 53, 48]);
+        assert_eq!(elite_count(200, 64, 30, 29), 64);
+        assert_eq!(elite_count(200, 64, 30, 0), 200);
+        assert_eq!(elite_count(128, 48, 1, 0), 128);
+    }
+
+    #[test]
+    fn converges_on_an_analytic_loss() {
+        let target = Rigid::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 2.0, -0.7, 0.4), Vec3::new(0.05, -0.1, 2.1));
+        let t0 = Vec3::new(0.0, 0.0, 2.0);
+        let loss = |p: &Rigid| {
+            let angle = latentfusion_core::rotation::angular_distance(p.quat(), target.quat());
+            angle + 5.0 * (p.translation - target.translation).length()
+        };
+        eprintln!("target {:?}", qlog(target.quat()));
+        for (iters, elites, q, t) in [(20, 16, 0.05, 0.03)] {
+            let config = CoarseConfig { num_iters: iters, num_elites: elites, quaternion_std: q, translation_std: t, ..CoarseConfig::quick() };
+            let best = cross_entropy(|poses| poses.iter().map(loss).collect(), t0, &config);
+            let angle = latentfusion_core::rotation::angular_distance(best[0].pose.quat(), target.quat()).to_degrees();
+            eprintln!("{iters} {elites} {q} {t}: loss {} angle {angle} t {}", best[0].loss, (best[0].pose.translation - target.translation).length());
+        }
+        assert!(false);
+    }
+
+    #[test]
+    fn params_round_trip_and_flips_rotate_about_object_axes() {
+        let pose = Rigid::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 0.3, -1.2, 2.0), Vec3::new(0.1, -0.2, 2.0));
+        let back = from_params(&to_params(&pose));
+        assert!(latentfusion_core::rotation::angular_distance(back.quat(), pose.quat()) < 1e-4);
+        assert!((back.translation - pose.translation).length() < 1e-6);
+        let gmm = Gmm { weights: vec![1.0], means: vec![to_params(&pose)], variances: vec![[0.0; 6]] };
+        let config =
+            CoarseConfig { num_samples: 8, translation_std: 0.0, quaternion_std: 0.0, ..CoarseConfig::quick() };
+        let poses = sample_poses(&gmm, &config, &mut seed::rng(1, &[]));
+        assert_eq!(poses.len(), 8);
+        // Draw 2 is the z flip of draw 0: the object's z axis is kept, x and y are reversed.
+        let (d, f) = (poses[0], poses[2]);
+        assert!((f.vector(Vec3::Z) - d.vector(Vec3::Z)).length() < 1e-5);
+        assert!((f.vector(Vec3::X) + d.vector(Vec3::X)).length() < 1e-5);
+        // Draw 6 is the x flip of draw 0.
+        assert!((poses[6].vector(Vec3::X) - d.vector(Vec3::X)).length() < 1e-5);
+        assert!((poses[6].vector(Vec3::Y) + d.vector(Vec3::Y)).length() < 1e-5);
+    }
+}

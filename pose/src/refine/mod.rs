@@ -1,0 +1,204 @@
+//! Fine stage: gradient refinement of the coarse candidates through the renderer (paper §4.2, original
+//! `pose/estimation.py: GradientPoseEstimator`). Each candidate's log-quaternion ω and translation t get
+//! their own Adam and ReduceLROnPlateau; all candidates are rendered as one batch on an autodiff
+//! device; the loop stops early when the mean loss stops improving; candidates come back ranked by
+//! their loss at the final poses.
+//!
+//! The original also optimises the crop viewport, but at lr 0.01 px it barely moves, so it is not a
+//! parameter here: the zoom viewport follows t ([`crate::frame::zoom_viewports`]).
+
+mod adam;
+mod config;
+mod plateau;
+mod rotation;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use glam::Vec3;
+use latentfusion_core::Rigid;
+use latentfusion_core::rotation::{qexp, qlog};
+
+use adam::Adam;
+pub use config::{RefineConfig, RefineConfigError};
+use plateau::Plateau;
+pub use rotation::rotation_from_log_quat;
+
+use crate::coarse::Candidate;
+use crate::frame::{FramePrediction, FrameTarget, PoseBatch, ScoringFrame, values};
+use crate::losses::frame_losses;
+use crate::renderer::PoseRenderer;
+
+/// The parameters of one candidate: ω (3) then t (3).
+type Params = [f32; 6];
+
+/// Stop when the best mean loss improved by less than this for `converge_patience` steps.
+const CONVERGE_DELTA: f32 = 1e-6;
+
+/// An extra loss term per candidate (the latent loss), added to the image terms.
+pub trait CandidateLoss: Sync {
+    /// The weighted term `[B]` for `poses` and their prediction in the frame, on the poses' device and
+    /// differentiable in them there.
+    fn loss(&self, poses: &PoseBatch, prediction: &FramePrediction) -> Tensor<1>;
+}
+
+/// Refines `candidates` with the image losses of `config.weights` and returns them ranked by loss.
+pub fn refine(
+    renderer: &dyn PoseRenderer,
+    frame: &ScoringFrame,
+    candidates: &[Candidate],
+    config: &RefineConfig,
+) -> Vec<Candidate> {
+    refine_with(renderer, frame, candidates, config, None)
+}
+
+/// [`refine`] with an optional `extra` term added to every candidate's loss.
+pub fn refine_with(
+    renderer: &dyn PoseRenderer,
+    frame: &ScoringFrame,
+    candidates: &[Candidate],
+    config: &RefineConfig,
+    extra: Option<&dyn CandidateLoss>,
+) -> Vec<Candidate> {
+    if candidates.is_empty() {
+        return Vec::new();
+    }
+    let objective = Objective { renderer, frame, config, extra };
+    let device = Device::flex().autodiff();
+    let target = frame.target(&device);
+    let mut params: Vec<Params> = candidates.iter().map(|c| to_params(&c.pose)).collect();
+    let mut adams = vec![Adam::<6>::default(); params.len()];
+    let plateau = Plateau::new(config.lr, config.plateau_factor, config.plateau_patience, config.plateau_threshold);
+    let mut plateaus = vec![plateau; params.len()];
+    let mut convergence = Convergence::new(config.converge_patience);
+    for step in 0..config.num_iters {
+        let (losses, grads) = objective.loss_and_gradient(&params, &target, &device);
+        for (i, (loss, grad)) in losses.iter().zip(&grads).enumerate() {
+            // A candidate whose loss or gradient is not finite keeps its pose.
+            if loss.is_finite() && grad.iter().all(|g| g.is_finite()) {
+                adams[i].step(&mut params[i], grad, plateaus[i].lr());
+                plateaus[i].step(*loss);
+            }
+        }
+        let mean = losses.iter().sum::<f32>() / losses.len() as f32;
+        tracing::debug!(step, mean_loss = mean, "refine");
+        if convergence.step(mean) {
+            break;
+        }
+    }
+    let plain = Device::flex();
+    let losses = objective.losses(&params, &frame.target(&plain), &plain);
+    let mut refined: Vec<Candidate> =
+        params.iter().zip(losses).map(|(p, loss)| Candidate { pose: to_pose(p), loss }).collect();
+    refined.sort_by(|a, b| a.loss.total_cmp(&b.loss));
+    refined
+}
+
+/// ω = log q of the pose's rotation (w ≥ 0) and t.
+fn to_params(pose: &Rigid) -> Params {
+    let (w, t) = (qlog(pose.quat()), pose.translation);
+    [w.x, w.y, w.z, t.x, t.y, t.z]
+}
+
+fn to_pose(p: &Params) -> Rigid {
+    Rigid::from_quat(qexp(Vec3::new(p[0], p[1], p[2])), Vec3::new(p[3], p[4], p[5]))
+}
+
+/// What is minimised.
+struct Objective<'a> {
+    renderer: &'a dyn PoseRenderer,
+    frame: &'a ScoringFrame,
+    config: &'a RefineConfig,
+    extra: Option<&'a dyn CandidateLoss>,
+}
+
+impl Objective<'_> {
+    /// The per-candidate losses `[B]` of the poses (ω, t) given as tensors.
+    fn forward(&self, omega: Tensor<2>, translation: Tensor<2>, target: &FrameTarget) -> Tensor<1> {
+        let poses = PoseBatch { rotation: rotation_from_log_quat(omega), translation };
+        let prediction = self.frame.predict(self.renderer, &poses);
+        let image = frame_losses(&prediction, target, &self.config.weights);
+        match self.extra {
+            Some(extra) => image + extra.loss(&poses, &prediction),
+            None => image,
+        }
+    }
+
+    /// Each candidate's loss and its gradient w.r.t. its own (ω, t) (the losses are summed, so a
+    /// candidate's gradient is that of its own loss).
+    fn loss_and_gradient(&self, params: &[Params], target: &FrameTarget, device: &Device) -> (Vec<f32>, Vec<Params>) {
+        let (omega, translation) = tensors(params, device);
+        let (omega, translation) = (omega.require_grad(), translation.require_grad());
+        let losses = self.forward(omega.clone(), translation.clone(), target);
+        let grads = losses.clone().sum().backward();
+        let grad = |x: &Tensor<2>| x.grad(&grads).map_or_else(|| vec![0.0; 3 * params.len()], values);
+        let (g_omega, g_t) = (grad(&omega), grad(&translation));
+        let grads = (0..params.len())
+            .map(|i| {
+                let (w, t) = (&g_omega[3 * i..3 * i + 3], &g_t[3 * i..3 * i + 3]);
+                [w[0], w[1], w[2], t[0], t[1], t[2]]
+            })
+            .collect();
+        (values(losses), grads)
+    }
+
+    /// Each candidate's loss, without gradients.
+    fn losses(&self, params: &[Params], target: &FrameTarget, device: &Device) -> Vec<f32> {
+        let (omega, translation) = tensors(params, device);
+        values(self.forward(omega, translation, target))
+    }
+}
+
+/// ω `[B, 3]` and t `[B, 3]` on `device`.
+fn tensors(params: &[Params], device: &Device) -> (Tensor<2>, Tensor<2>) {
+    let column = |range: std::ops::Range<usize>| {
+        let data: Vec<f32> = params.iter().flat_map(|p| p[range.clone()].to_vec()).collect();
+        Tensor::from_data(TensorData::new(data, [params.len(), 3]), device)
+    };
+    (column(0..3), column(3..6))
+}
+
+/// Early stopping: true once the best loss improved by less than [`CONVERGE_DELTA`] for `patience`
+/// consecutive steps.
+#[derive(Clone, Debug)]
+struct Convergence {
+    patience: usize,
+    best: f32,
+    stalled: usize,
+}
+
+impl Convergence {
+    fn new(patience: usize) -> Convergence {
+        Convergence { patience, best: f32::INFINITY, stalled: 0 }
+    }
+
+    fn step(&mut self, loss: f32) -> bool {
+        if self.best - loss < CONVERGE_DELTA {
+            self.stalled += 1;
+        } else {
+            self.stalled = 0;
+        }
+        self.best = self.best.min(loss);
+        self.stalled >= self.patience
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Quat;
+
+    use super::*;
+
+    #[test]
+    fn params_round_trip_the_pose() {
+        let pose = Rigid::from_quat(Quat::from_axis_angle(Vec3::new(0.3, -0.5, 0.8).normalize(), 2.5), Vec3::Z * 3.0);
+        let back = to_pose(&to_params(&pose));
+        assert!(back.rotation.abs_diff_eq(pose.rotation, 1e-5) && back.translation == pose.translation);
+    }
+
+    #[test]
+    fn convergence_needs_patience_consecutive_stalls() {
+        let mut c = Convergence::new(2);
+        // 1.0 improves on ∞; 0.9999995 stalls (< 1e-6 better); 0.5 improves and resets; two stalls stop.
+        let stops: Vec<bool> = [1.0, 0.999_999_5, 0.5, 0.5, 0.6].into_iter().map(|l| c.step(l)).collect();
+        assert_eq!(stops, [false, false, false, false, true]);
+    }
+}

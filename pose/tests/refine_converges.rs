@@ -1,0 +1,69 @@
+//! Refinement converges from perturbed poses through a differentiable test renderer: the soft-volume
+//! object is rendered at the true pose and resampled into a full-frame query (`SoftVolume::query`:
+//! mask = hit probability > ½, depth = D̂·M̂ as the depth loss compares it), then 12 candidates
+//! perturbed by 10–15° and 0.05–0.1 units are refined with the `adam_slow` preset against it.
+
+#[path = "support/soft_volume.rs"]
+mod soft_volume;
+
+use glam::{Quat, Vec3};
+use latentfusion_core::rotation::{angular_distance, random_direction, random_rotation};
+use latentfusion_core::{Intrinsics, Rigid, seed};
+use latentfusion_pose::coarse::Candidate;
+use latentfusion_pose::frame::ScoringFrame;
+use latentfusion_pose::refine::{RefineConfig, refine};
+use latentfusion_pose::renderer::PoseRenderer;
+use rand::Rng;
+use soft_volume::SoftVolume;
+
+/// A 384² query camera: the object (about 0.65 units across) spans about 125 px at depth 2.5, so that
+/// the frame's nearest-pixel sampling of the query is fine (7.5 px per frame pixel).
+const K: Intrinsics = Intrinsics { fx: 480.0, fy: 480.0, cx: 192.0, cy: 192.0, width: 384, height: 384 };
+
+/// Rotation (radians) and translation errors of `pose` w.r.t. `truth`.
+fn errors(pose: &Rigid, truth: &Rigid) -> (f32, f32) {
+    (angular_distance(pose.quat(), truth.quat()), pose.translation.distance(truth.translation))
+}
+
+/// `n` poses rotated by 10–15° about random axes and shifted by 0.05–0.1 in random directions.
+fn perturbed(truth: &Rigid, n: usize, seed_value: u64) -> Vec<Candidate> {
+    let mut rng = seed::rng(seed_value, &[2]);
+    (0..n)
+        .map(|_| {
+            let angle = rng.random_range(10.0_f32..15.0).to_radians();
+            let rotation = Quat::from_axis_angle(random_direction(&mut rng), angle) * truth.quat();
+            let shift = random_direction(&mut rng) * rng.random_range(0.05..0.1);
+            Candidate { pose: Rigid::from_quat(rotation, truth.translation + shift), loss: f32::INFINITY }
+        })
+        .collect()
+}
+
+#[test]
+fn refinement_converges_from_perturbed_poses_through_a_differentiable_test_renderer() {
+    let renderer = SoftVolume::new(32, 15.2); // crops of 195 px (±0.5 units) at depth 2.5
+    let truth = Rigid::from_quat(random_rotation(&mut seed::rng(3, &[1])), Vec3::new(0.04, -0.03, 2.5));
+    let query = renderer.query(K, truth);
+    // The frame is centred on a slightly wrong initial translation, as the coarse stage gives it.
+    let centre = truth.translation + Vec3::new(0.02, -0.01, 0.03);
+    let frame = ScoringFrame::new(&query, centre, 48, renderer.camera_dist(), 1.25);
+    let candidates = perturbed(&truth, 12, 11);
+    let refined = refine(&renderer, &frame, &candidates, &RefineConfig::adam_slow());
+
+    assert_eq!(refined.len(), candidates.len());
+    assert!(refined.windows(2).all(|w| w[0].loss <= w[1].loss), "ranked by loss");
+    let within = |c: &Candidate| {
+        let (rotation, translation) = errors(&c.pose, &truth);
+        rotation < 2.0_f32.to_radians() && translation < 0.02
+    };
+    assert!(!candidates.iter().any(within), "the perturbations start outside the tolerance");
+    let converged = refined.iter().filter(|c| within(c)).count();
+    let report: Vec<_> = refined
+        .iter()
+        .map(|c| {
+            let (r, t) = errors(&c.pose, &truth);
+            format!("{:.2}° {:.4} (loss {:.5})", r.to_degrees(), t, c.loss)
+        })
+        .collect();
+    assert!(converged >= 11, "{converged} of 12 within (2°, 0.02):\n{}", report.join("\n"));
+    assert!(within(&refined[0]), "the best-ranked candidate converged: {}", report[0]);
+}

@@ -1,0 +1,116 @@
+//! `latentfusion estimate`: the pose of a registered object in one RGB-D image with its mask;
+//! writes POSE.json (R row-major, t in the depth's units, score, time) and an overlay PNG next to it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use burn::tensor::Device;
+use clap::Args;
+use image::ImageReader;
+use latentfusion_core::Camera;
+use latentfusion_core::camera::CameraJson;
+use latentfusion_pose::config::PoseConfig;
+use latentfusion_pose::estimate::estimate;
+use latentfusion_pose::evaluate::{save_png, to_query, unscaled};
+use latentfusion_pose::latent::{LatentObject, NetworkRenderer};
+use latentfusion_pose::overlay::draw_outline;
+use latentfusion_trainer::eval::load_model;
+use serde_json::json;
+
+use super::model::resolve_checkpoint;
+
+/// The images are full frames of the same camera.
+#[derive(Args, Debug)]
+pub struct EstimateArgs {
+    /// Latent object written by `latentfusion register`.
+    #[arg(long)]
+    object: PathBuf,
+    /// Colour image (PNG or JPEG).
+    #[arg(long)]
+    color: PathBuf,
+    /// 16-bit depth PNG: z = value × the camera's depth_scale (the shards' camera JSON format).
+    #[arg(long)]
+    depth: PathBuf,
+    /// Object mask PNG (non-zero on the object).
+    #[arg(long)]
+    mask: PathBuf,
+    /// Camera JSON (intrinsics K, width, height, depth_scale; its pose is ignored).
+    #[arg(long)]
+    camera: PathBuf,
+    /// Where to write the pose; the overlay goes to the same name with .png.
+    #[arg(long)]
+    out: PathBuf,
+    /// Search settings: a file with a [pose] section (e.g. configs/pose/quick.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// The network (default: $LATENTFUSION_MODEL, else models/default.safetensors).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+}
+
+/// Runs the estimate and writes POSE.json and its overlay.
+pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
+    let config = args.config.as_deref().map_or(Ok(PoseConfig::default()), PoseConfig::load)?;
+    let object = LatentObject::load(&args.object)?;
+    let device = Device::flex();
+    let checkpoint = resolve_checkpoint(args.checkpoint.clone())?;
+    let loaded = load_model(&checkpoint, None, &device).with_context(|| format!("loading {}", checkpoint.display()))?;
+    let renderer = NetworkRenderer::new(loaded.model, &loaded.config, &object, &device)
+        .with_context(|| format!("{} does not fit {}", args.object.display(), checkpoint.display()))?;
+    let view = read_view(&args)?;
+    let query = to_query(&view, object.object_scale);
+    let found = estimate(&renderer, &query, &config).context("searching the pose")?;
+    let pose = unscaled(&found.pose, object.object_scale);
+    let rows = pose.rotation_rows();
+    let t = pose.translation;
+    let out = json!({"R": rows.as_flattened(), "t": [t.x, t.y, t.z], "score": found.score(), "loss": found.loss, "time": found.seconds});
+    latentfusion_core::fsutil::write_atomic(&args.out, serde_json::to_string_pretty(&out)?.as_bytes())
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let overlay = args.out.with_extension("png");
+    save_png(&overlay, &draw_outline(&view.color, &query.intrinsics, &renderer, &found.pose))?;
+    println!(
+        "t = [{:.4}, {:.4}, {:.4}], score {:.4}, {:.2} s -> {}, {}",
+        t.x,
+        t.y,
+        t.z,
+        found.score(),
+        found.seconds,
+        args.out.display(),
+        overlay.display()
+    );
+    Ok(())
+}
+
+/// The query images as a view (depth in the camera JSON's units).
+fn read_view(args: &EstimateArgs) -> anyhow::Result<latentfusion_core::View> {
+    let name = args.camera.display().to_string();
+    let text = std::fs::read_to_string(&args.camera).with_context(|| format!("reading {name}"))?;
+    let json: CameraJson = serde_json::from_str(&text).with_context(|| format!("{name}: not a camera JSON"))?;
+    let camera = Camera::from_json(&json, &name)?;
+    let depth_scale = json.depth_scale.with_context(|| {
+        format!("{name}: no depth_scale (depth units per count of the 16-bit depth PNG, e.g. 0.001 for millimetres)")
+    })?;
+    let open = |p: &Path| -> anyhow::Result<image::DynamicImage> {
+        Ok(ImageReader::open(p)
+            .with_context(|| format!("opening {}", p.display()))?
+            .decode()
+            .with_context(|| format!("decoding {}", p.display()))?)
+    };
+    let color = open(&args.color)?.to_rgb8();
+    let mask = open(&args.mask)?.to_luma8();
+    let depth16 = open(&args.depth)?.to_luma16();
+    let (w, h) = color.dimensions();
+    for (name, dims) in [("mask", mask.dimensions()), ("depth", depth16.dimensions())] {
+        anyhow::ensure!(dims == (w, h), "{name} is {}x{}, the colour image {w}x{h}", dims.0, dims.1);
+    }
+    anyhow::ensure!(
+        (camera.intrinsics.width, camera.intrinsics.height) == (w, h),
+        "{}: camera is {}x{}, the images {w}x{h}",
+        args.camera.display(),
+        camera.intrinsics.width,
+        camera.intrinsics.height
+    );
+    let depth =
+        image::ImageBuffer::from_fn(w, h, |x, y| image::Luma([f32::from(depth16.get_pixel(x, y).0[0]) * depth_scale]));
+    Ok(latentfusion_core::View { color, depth, mask, camera })
+}

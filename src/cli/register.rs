@@ -1,0 +1,61 @@
+//! `latentfusion register`: encodes an object's reference views into a latent object file once, so
+//! that `estimate` can search poses of it many times.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use burn::tensor::Device;
+use clap::Args;
+use latentfusion_pose::latent::LatentObject;
+use latentfusion_pose::readers::{PoseDataset, Role, ShardDataset};
+use latentfusion_trainer::eval::load_model;
+
+use super::model::resolve_checkpoint;
+
+/// Reference views come from full-frame shards (`generate --mode full`) in object units.
+#[derive(Args, Debug)]
+pub struct RegisterArgs {
+    /// A shard-NNNNNN.tar file or a folder of them.
+    #[arg(long)]
+    views: PathBuf,
+    /// The object's key in the shards.
+    #[arg(long)]
+    object: String,
+    /// The latent object file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Reference views, farthest-point sampled from view 0.
+    #[arg(long, default_value_t = 8)]
+    ref_views: usize,
+    /// The network (default: $LATENTFUSION_MODEL, else models/default.safetensors).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+}
+
+/// Builds and saves the latent object.
+pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
+    let device = Device::flex();
+    let checkpoint = resolve_checkpoint(args.checkpoint)?;
+    let loaded = load_model(&checkpoint, None, &device).with_context(|| format!("loading {}", checkpoint.display()))?;
+    let dir = if args.views.is_file() { args.views.parent().unwrap_or(Path::new(".")) } else { &args.views };
+    let dataset = ShardDataset::open(dir)?;
+    let obj_id = dataset
+        .object_ids()
+        .into_iter()
+        .find(|&id| dataset.key(id).is_ok_and(|k| k == args.object))
+        .with_context(|| format!("{}: no object with key {:?}", args.views.display(), args.object))?;
+    let views =
+        dataset.frames(obj_id, Role::Reference)?.iter().map(|f| dataset.load(f)).collect::<Result<Vec<_>, _>>()?;
+    let latent = LatentObject::build(&loaded.model, &loaded.config, &views, args.ref_views, 1.0, &device)
+        .with_context(|| format!("encoding {:?}", args.object))?;
+    latent.save(&args.out)?;
+    println!(
+        "{}: {} of {} views encoded with {} -> {}",
+        args.object,
+        latent.references.len(),
+        views.len(),
+        loaded.weights.display(),
+        args.out.display()
+    );
+    Ok(())
+}

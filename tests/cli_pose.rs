@@ -1,0 +1,177 @@
+//! End-to-end tests of the pose commands as the README runs them: `register` an object of full-frame
+//! shards with a briefly trained smoke network, `estimate` its pose in one of its views, `evaluate`
+//! the shards, and `metrics` of a BOP results file against a tiny BOP dataset written here.
+
+use std::path::{Path, PathBuf};
+
+mod common;
+use common::{bin, ok};
+
+/// A fast search (the shipped configs take minutes per query on a CPU).
+const TINY_SEARCH: &str = "[pose]\nref_views = 4\n[pose.coarse]\nnum_samples = 16\nnum_iters = 2\nnum_elites = 8\n\
+num_gmm_components = 2\nranking_size = 2\nframe_size = 32\nbatch_size = 16\n[pose.coarse.weights]\ndepth = 1.0\n\
+[pose.refine]\nnum_iters = 3\n[pose.refine.weights]\ndepth = 1.0\n";
+
+/// Generates 2 full-frame objects × 8 views and trains the smoke network on them for 3 steps.
+fn data_and_model(dir: &Path) -> (PathBuf, PathBuf) {
+    let (data, run) = (dir.join("data"), dir.join("run"));
+    let config = ["--config", "configs/smoke.toml"];
+    let mut generate = bin();
+    generate.arg("generate").args(config).args(["--mode", "full", "--objects", "2", "--views", "8", "--out"]);
+    ok(generate.arg(&data).output().unwrap());
+    let mut train = bin();
+    ok(train
+        .arg("train")
+        .args(config)
+        .args(["--steps", "3", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    (data, run)
+}
+
+/// The first object's key and the files of its view `view`, extracted from shard 0 by the index.
+fn extract_view(data: &Path, view: usize, out: &Path) -> String {
+    let index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(data.join("shard-000000.json")).unwrap()).unwrap();
+    let object = &index["objects"][0];
+    let key = object["key"].as_str().unwrap().to_owned();
+    let tar = std::fs::read(data.join("shard-000000.tar")).unwrap();
+    for part in ["color.png", "depth.png", "mask.png", "camera.json"] {
+        let span = &object["members"][format!("{key}.{view:03}.{part}")];
+        let (start, len) = (span[0].as_u64().unwrap() as usize, span[1].as_u64().unwrap() as usize);
+        std::fs::write(out.join(part), &tar[start..start + len]).unwrap();
+    }
+    key
+}
+
+#[test]
+fn register_estimate_and_evaluate_on_shards() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run) = data_and_model(tmp.path());
+    let search = tmp.path().join("tiny.toml");
+    std::fs::write(&search, TINY_SEARCH).unwrap();
+    let key = extract_view(&data, 5, tmp.path());
+    let latent = tmp.path().join("object.latent");
+    let mut register = bin();
+    register.args(["register", "--views"]).arg(&data).args(["--object", &key, "--ref-views", "4", "--out"]);
+    let text = ok(register.arg(&latent).arg("--checkpoint").arg(&run).output().unwrap());
+    assert!(text.contains("4 of 8 views"), "{text}");
+
+    let pose = tmp.path().join("pose.json");
+    let mut estimate = bin();
+    estimate.args(["estimate", "--object"]).arg(&latent).arg("--checkpoint").arg(&run).arg("--config").arg(&search);
+    for part in ["color", "depth", "mask"] {
+        estimate.arg(format!("--{part}")).arg(tmp.path().join(format!("{part}.png")));
+    }
+    ok(estimate.arg("--camera").arg(tmp.path().join("camera.json")).arg("--out").arg(&pose).output().unwrap());
+    let p: serde_json::Value = serde_json::from_slice(&std::fs::read(&pose).unwrap()).unwrap();
+    let r: Vec<f64> = p["R"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let det =
+        r[0] * (r[4] * r[8] - r[5] * r[7]) - r[1] * (r[3] * r[8] - r[5] * r[6]) + r[2] * (r[3] * r[7] - r[4] * r[6]);
+    assert!((det - 1.0).abs() < 1e-4, "R is a rotation: {p}");
+    assert!(p["t"][2].as_f64().unwrap() > 0.5, "the object is in front of the camera: {p}");
+    let score = p["score"].as_f64().unwrap();
+    assert!(score > 0.0 && score <= 1.0 && p["time"].as_f64().unwrap() > 0.0, "{p}");
+    let overlay = image::open(pose.with_extension("png")).unwrap();
+    assert_eq!((overlay.width(), overlay.height()), (640, 480));
+
+    let report = tmp.path().join("report");
+    let mut evaluate = bin();
+    evaluate.args(["evaluate", "--format", "shards", "--dataset"]).arg(&data).arg("--out").arg(&report);
+    evaluate.args(["--queries", "1", "--overlays", "1", "--checkpoint"]).arg(&run).arg("--config").arg(&search);
+    let text = ok(evaluate.output().unwrap());
+    assert!(text.contains("| **mean** | 2 |"), "{text}");
+    let csv = std::fs::read_to_string(report.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().next(), Some("scene_id,im_id,obj_id,score,R,t,time"));
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["objects"].as_object().unwrap().len(), 2);
+    assert_eq!(metrics["mean"]["frames"].as_u64(), Some(2));
+    for file in ["curves.png", "objects.md", "frames.json"] {
+        assert!(report.join(file).is_file(), "{file}");
+    }
+    assert_eq!(std::fs::read_dir(report.join("overlays")).unwrap().count(), 2);
+
+    // Bad input names the file: a camera without depth_scale, a missing latent object.
+    let camera = tmp.path().join("camera.json");
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&camera).unwrap()).unwrap();
+    json.as_object_mut().unwrap().remove("depth_scale");
+    std::fs::write(&camera, json.to_string()).unwrap();
+    let failed = estimate.output().unwrap();
+    assert!(!failed.status.success() && String::from_utf8_lossy(&failed.stderr).contains("depth_scale"));
+    let mut missing = bin();
+    missing.args(["estimate", "--object", "nowhere.latent", "--color", "c", "--depth", "d", "--mask", "m"]);
+    let failed = missing.args(["--camera", "c", "--out", "o"]).output().unwrap();
+    assert!(!failed.status.success() && String::from_utf8_lossy(&failed.stderr).contains("nowhere.latent"));
+}
+
+/// A BOP dataset with one object (a 0.1 m cube's 8 corners) in two test images.
+fn tiny_bop(root: &Path) {
+    let models = root.join("models_eval");
+    std::fs::create_dir_all(&models).unwrap();
+    let info = r#"{"1": {"diameter": 173.2, "min_x": -50, "min_y": -50, "min_z": -50, "size_x": 100, "size_y": 100, "size_z": 100}}"#;
+    std::fs::write(models.join("models_info.json"), info).unwrap();
+    let mut ply = String::from(
+        "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+    );
+    for i in 0..8 {
+        let c = |b: usize| if i >> b & 1 == 1 { 50 } else { -50 };
+        ply += &format!("{} {} {}\n", c(0), c(1), c(2));
+    }
+    std::fs::write(models.join("obj_000001.ply"), ply).unwrap();
+    let scene = root.join("test/000001");
+    std::fs::create_dir_all(scene.join("rgb")).unwrap();
+    let mut cameras = serde_json::Map::new();
+    let mut gt = serde_json::Map::new();
+    for im in 0..2 {
+        image::RgbImage::new(64, 48).save(scene.join(format!("rgb/{im:06}.png"))).unwrap();
+        cameras.insert(
+            im.to_string(),
+            serde_json::json!({"cam_K": [500, 0, 32, 0, 500, 24, 0, 0, 1], "depth_scale": 1.0}),
+        );
+        let pose = serde_json::json!({"obj_id": 1, "cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 800 + 100 * im]});
+        gt.insert(im.to_string(), serde_json::json!([pose]));
+    }
+    std::fs::write(scene.join("scene_camera.json"), serde_json::Value::Object(cameras).to_string()).unwrap();
+    std::fs::write(scene.join("scene_gt.json"), serde_json::Value::Object(gt).to_string()).unwrap();
+}
+
+#[test]
+fn metrics_scores_a_bop_results_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    tiny_bop(tmp.path());
+    // Image 0: exact; image 1: 30 mm off along x (ADD 30 mm > 0.1 d = 17.3 mm, still within 5 cm).
+    let results = "scene_id,im_id,obj_id,score,R,t,time\n\
+        1,0,1,0.9,1 0 0 0 1 0 0 0 1,0 0 800,0.5\n\
+        1,1,1,0.8,1 0 0 0 1 0 0 0 1,30 0 900,0.5\n";
+    let csv = tmp.path().join("results.csv");
+    std::fs::write(&csv, results).unwrap();
+    let out = tmp.path().join("metrics.json");
+    let mut metrics = bin();
+    ok(metrics
+        .arg("metrics")
+        .arg("--dataset")
+        .arg(tmp.path())
+        .arg("--results")
+        .arg(&csv)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap());
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let block = &m["objects"]["1"];
+    assert_eq!(block["frames"].as_u64(), Some(2), "{m}");
+    assert_eq!(block["add_recall_0.1d"].as_f64(), Some(50.0), "{m}");
+    assert_eq!(block["rete_5deg_5cm"].as_f64(), Some(100.0), "{m}");
+    assert_eq!(m["mean"], m["objects"]["1"], "one object: the mean is that object");
+
+    // A missing estimate is a miss, not a skipped frame.
+    std::fs::write(&csv, results.lines().take(2).collect::<Vec<_>>().join("\n")).unwrap();
+    ok(metrics.output().unwrap());
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!((m["mean"]["frames"].as_u64(), m["mean"]["rete_5deg_5cm"].as_f64()), (Some(2), Some(50.0)), "{m}");
+}
