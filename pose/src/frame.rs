@@ -105,7 +105,7 @@ pub struct FrameTarget {
 pub struct FramePrediction {
     /// Predicted z-depth times the predicted mask probability, D̂·M̂ (0 outside the render's crop).
     pub depth: Tensor<4>,
-    /// Mask probability M̂ = σ(logits) (0 outside the render's crop).
+    /// Mask probability M̂ = σ(resampled logits), as the original (0 outside the render's crop).
     pub mask: Tensor<4>,
     /// The renders in their own crops.
     pub rendered: Rendered,
@@ -172,7 +172,7 @@ impl ScoringFrame {
         let inside = inside.reshape([b, 1, self.size, self.size]);
         let uncrop =
             |x: Tensor<4>| grid_sample_3d(x.unsqueeze_dim(2), grid.clone()).reshape([b, 1, self.size, self.size]);
-        let mask = uncrop(burn::tensor::activation::sigmoid(rendered.mask_logits.clone())) * inside.clone();
+        let mask = burn::tensor::activation::sigmoid(uncrop(rendered.mask_logits.clone())) * inside.clone();
         let depth = uncrop(z) * mask.clone();
         FramePrediction { depth, mask, rendered }
     }

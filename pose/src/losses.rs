@@ -44,7 +44,8 @@ pub fn frame_losses(pred: &FramePrediction, target: &FrameTarget, weights: &Loss
     }
     if weights.mask != 0.0 {
         let p = m_hat.clone().clamp(1e-6, 1.0 - 1e-6);
-        let bce = -(m_star.clone() * p.clone().log() + (m_star.clone().neg().add_scalar(1.0)) * p.neg().add_scalar(1.0).log());
+        let bce = -(m_star.clone() * p.clone().log()
+            + (m_star.clone().neg().add_scalar(1.0)) * p.neg().add_scalar(1.0).log());
         total = total + sum(bce * valid).div_scalar((h * w) as f32).mul_scalar(weights.mask);
     }
     if weights.iou != 0.0 {

@@ -91,10 +91,10 @@ fn read_view(args: &EstimateArgs) -> anyhow::Result<latentfusion_core::View> {
         format!("{name}: no depth_scale (depth units per count of the 16-bit depth PNG, e.g. 0.001 for millimetres)")
     })?;
     let open = |p: &Path| -> anyhow::Result<image::DynamicImage> {
-        Ok(ImageReader::open(p)
+        ImageReader::open(p)
             .with_context(|| format!("opening {}", p.display()))?
             .decode()
-            .with_context(|| format!("decoding {}", p.display()))?)
+            .with_context(|| format!("decoding {}", p.display()))
     };
     let color = open(&args.color)?.to_rgb8();
     let mask = open(&args.mask)?.to_luma8();

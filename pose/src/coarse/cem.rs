@@ -60,12 +60,20 @@ pub fn coarse_search(
     config.validate()?;
     let t0 = initial_translation(query)?;
     let scorer = Scorer::new(renderer, query, t0, config);
-    Ok(cross_entropy(|poses| scorer.score(poses), t0, config))
+    Ok(cross_entropy(|poses| scorer.score(poses), t0, config)?)
 }
 
-/// The cross-entropy method from lattice rotations at `t0`, with `score` giving one loss per pose.
-/// `config` must be valid ([`CoarseConfig::validate`]).
-pub fn cross_entropy(score: impl Fn(&[Rigid]) -> Vec<f32>, t0: Vec3, config: &CoarseConfig) -> Vec<Candidate> {
+/// The cross-entropy method from lattice rotations at `t0`, with `score` giving one loss per pose
+/// (lower is better). Deterministic for `config.seed` when `score` is.
+///
+/// # Panics
+/// When `score` returns a different number of losses than it was given poses.
+pub fn cross_entropy(
+    score: impl Fn(&[Rigid]) -> Vec<f32>,
+    t0: Vec3,
+    config: &CoarseConfig,
+) -> Result<Vec<Candidate>, ConfigError> {
+    config.validate()?;
     let options = LatticeOptions { upright: config.init_upright, hemisphere: config.init_hemisphere };
     let mut rng = seed::rng(config.seed, &[LATTICE_STREAM]);
     let lattice = evenly_distributed_quats(config.num_gmm_components * config.num_samples, &mut rng, options);
@@ -78,20 +86,17 @@ pub fn cross_entropy(score: impl Fn(&[Rigid]) -> Vec<f32>, t0: Vec3, config: &Co
         let mut rng = seed::rng(config.seed, &[SAMPLE_STREAM, step as u64]);
         let poses = sample_poses(blend.as_ref().unwrap_or(&gmm), config, &mut rng);
         let losses = score(&poses);
+        assert_eq!(losses.len(), poses.len(), "cross_entropy: one loss per pose");
         let scored = sorted(poses.into_iter().zip(losses).map(|(pose, loss)| Candidate { pose, loss }).collect());
         let elites = elite_count(config.num_samples, config.num_elites, config.num_iters, step).min(scored.len());
         let elite_params: Vec<Params> = scored[..elites].iter().map(|c| to_params(&c.pose)).collect();
         previous = Some(std::mem::replace(&mut gmm, fit(&elite_params, config, step + 1)));
         tracing::debug!(step, elites, best = scored[0].loss, "coarse search iteration");
-        if std::env::var("LF_TRACE").is_ok() {
-            let w: Vec<String> = gmm.weights.iter().zip(&gmm.means).map(|(w, m)| format!("{w:.2}:{:.2},{:.2},{:.2}", m[3], m[4], m[5])).collect();
-            eprintln!("step {step} best {:.4} elite {:.4} t {:?} q {:?} gmm {}", scored[0].loss, scored[elites - 1].loss, scored[0].pose.translation, qlog(scored[0].pose.quat()), w.join(" "));
-        }
         ranking.extend(scored);
         ranking = sorted(ranking);
         ranking.truncate(config.ranking_size);
     }
-    ranking
+    Ok(ranking)
 }
 
 fn fit(params: &[Params], config: &CoarseConfig, step: usize) -> Gmm<6> {
@@ -184,20 +189,37 @@ mod tests {
 
     #[test]
     fn converges_on_an_analytic_loss() {
-        let target = Rigid::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 2.0, -0.7, 0.4), Vec3::new(0.05, -0.1, 2.1));
+        // A smooth loss with its minimum at `target`, 0.15 from the initial translation.
+        let target =
+            Rigid::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 2.0, -0.7, 0.4), Vec3::new(0.05, -0.1, 2.1));
         let t0 = Vec3::new(0.0, 0.0, 2.0);
-        let loss = |p: &Rigid| {
-            let angle = latentfusion_core::rotation::angular_distance(p.quat(), target.quat());
-            angle + 5.0 * (p.translation - target.translation).length()
+        let angle = |p: &Rigid| latentfusion_core::rotation::angular_distance(p.quat(), target.quat());
+        let loss = |p: &Rigid| angle(p) + 5.0 * (p.translation - target.translation).length();
+        let config = CoarseConfig {
+            num_samples: 128,
+            num_iters: 30,
+            num_elites: 6,
+            sample_flipped: false,
+            quaternion_std: 0.03,
+            translation_std: 0.02,
+            ranking_size: 5,
+            ..CoarseConfig::quick()
         };
-        eprintln!("target {:?}", qlog(target.quat()));
-        for (iters, elites, q, t) in [(20, 16, 0.05, 0.03)] {
-            let config = CoarseConfig { num_iters: iters, num_elites: elites, quaternion_std: q, translation_std: t, ..CoarseConfig::quick() };
-            let best = cross_entropy(|poses| poses.iter().map(loss).collect(), t0, &config);
-            let angle = latentfusion_core::rotation::angular_distance(best[0].pose.quat(), target.quat()).to_degrees();
-            eprintln!("{iters} {elites} {q} {t}: loss {} angle {angle} t {}", best[0].loss, (best[0].pose.translation - target.translation).length());
-        }
-        assert!(false);
+        let run = || cross_entropy(|poses| poses.iter().map(loss).collect(), t0, &config).expect("valid config");
+        let ranking = run();
+        assert_eq!(ranking.len(), 5);
+        assert!(ranking.windows(2).all(|w| w[0].loss <= w[1].loss));
+        assert!(ranking.iter().all(|c| (c.loss - loss(&c.pose)).abs() < 1e-6));
+        let best = ranking[0].pose;
+        let dt = (best.translation - target.translation).length();
+        assert!(angle(&best).to_degrees() < 5.0 && dt < 0.02, "{}° {dt}", angle(&best).to_degrees());
+        // The same seed gives the same search; another seed another one.
+        assert_eq!(run(), ranking);
+        let score = |poses: &[Rigid]| poses.iter().map(loss).collect();
+        let other = cross_entropy(score, t0, &CoarseConfig { seed: 1, ..config.clone() }).expect("valid config");
+        assert_ne!(other, ranking);
+        let err = cross_entropy(score, t0, &CoarseConfig { num_iters: 0, ..config }).expect_err("no iterations");
+        assert_eq!(err.field, "num_iters");
     }
 
     #[test]

@@ -130,6 +130,9 @@ impl CoarseConfig {
         if self.num_samples < min_samples {
             return bad("num_samples", "must be at least 1 (4 with sample_flipped)");
         }
+        if self.num_iters == 0 {
+            return bad("num_iters", "must be at least 1");
+        }
         if self.num_gmm_components == 0 {
             return bad("num_gmm_components", "must be at least 1");
         }

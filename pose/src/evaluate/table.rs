@@ -2,8 +2,11 @@
 
 use crate::metrics::{MetricsBlock, MetricsReport};
 
-/// Columns: header and value.
-const COLUMNS: [(&str, fn(&MetricsBlock) -> f64); 9] = [
+/// A column: its header and how to read its value.
+type Column = (&'static str, fn(&MetricsBlock) -> f64);
+
+/// The table's metric columns.
+const COLUMNS: [Column; 9] = [
     ("ADD AUC", |b| b.add_auc),
     ("ADD-S AUC", |b| b.adds_auc),
     ("Proj.2D AUC", |b| b.proj2d_auc),
