@@ -5,7 +5,7 @@
 //! Reports (5°, 5 cm), ADD < 0.1 d, Proj.2D < 5 px and seconds per query; writes bench-out/pose.json.
 //!
 //! Run: `cargo bench -p latentfusion-pose --bench synthetic -- --data SHARDS [--checkpoint MODEL]
-//! [--objects N] [--pairs P] [--config configs/pose/quick.toml] [--skip-coarse]`.
+//! [--objects N] [--pairs P] [--config configs/pose/quick.toml] [--skip-coarse] [--skip-refine]`.
 
 use std::path::{Path, PathBuf};
 
@@ -35,6 +35,7 @@ struct Args {
     objects: usize,
     pairs: usize,
     skip_coarse: bool,
+    skip_refine: bool,
 }
 
 fn parse_args() -> Args {
@@ -46,6 +47,7 @@ fn parse_args() -> Args {
         objects: 4,
         pairs: 10,
         skip_coarse: false,
+        skip_refine: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -57,6 +59,7 @@ fn parse_args() -> Args {
             "--objects" => args.objects = value().parse().expect("--objects N"),
             "--pairs" => args.pairs = value().parse().expect("--pairs P"),
             "--skip-coarse" => args.skip_coarse = true,
+            "--skip-refine" => args.skip_refine = true,
             "--bench" => {}
             other => panic!("unknown flag {other}"),
         }
@@ -80,7 +83,7 @@ fn main() {
     let device = Device::flex();
     let loaded = load_model(&args.checkpoint, None, &device).expect("model");
     let dataset = ShardDataset::open(&args.data).expect("shards");
-    let (mut refine_frames, mut full_frames) = (Vec::new(), Vec::new());
+    let (mut initial_frames, mut refine_frames, mut full_frames) = (Vec::new(), Vec::new(), Vec::new());
     let (mut refine_s, mut full_s) = (Vec::new(), Vec::new());
     for obj_id in dataset.object_ids().into_iter().take(args.objects) {
         let model = dataset.model(obj_id).expect("model points");
@@ -106,15 +109,15 @@ fn main() {
                 seconds.push(found.seconds);
             };
             let initial = perturb(&gt, &mut rng);
-            record(
-                refine_from(&renderer, &query, &[initial], &config).expect("refine"),
-                &mut refine_frames,
-                &mut refine_s,
-            );
+            initial_frames.push(FrameErrors::new(&object, &frame.camera.intrinsics, &gt, &initial));
+            if !args.skip_refine {
+                let found = refine_from(&renderer, &query, &[initial], &config).expect("refine");
+                record(found, &mut refine_frames, &mut refine_s);
+            }
             if !args.skip_coarse {
                 record(estimate(&renderer, &query, &config).expect("estimate"), &mut full_frames, &mut full_s);
             }
-            eprintln!("object {obj_id} pair {pair}: refine {:.1} s", refine_s.last().unwrap());
+            eprintln!("object {obj_id} pair {pair} done");
         }
     }
     let row = |label: &str, frames: &[FrameErrors], seconds: &[f64]| {
@@ -129,9 +132,10 @@ fn main() {
         );
         json!({"rete_5deg_5cm": m.rete_5deg_5cm, "add_recall_0.1d": m.add_recall_01d, "proj2d_recall_5px": m.proj2d_recall_5px, "seconds_per_query": per_query, "queries": frames.len()})
     };
+    let initial = row("initial (perturbed) poses", &initial_frames, &[]);
     let refine = row("refinement from perturbed", &refine_frames, &refine_s);
     let full = row("coarse + refinement", &full_frames, &full_s);
-    let out = json!({"data": args.data, "checkpoint": args.checkpoint, "objects": args.objects, "pairs": args.pairs, "refine_only": refine, "coarse_refine": full});
+    let out = json!({"data": args.data, "checkpoint": args.checkpoint, "objects": args.objects, "pairs": args.pairs, "initial": initial, "refine_only": refine, "coarse_refine": full});
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench-out/pose.json");
     write_atomic(&path, serde_json::to_string_pretty(&out).expect("json").as_bytes()).expect("bench-out/pose.json");
 }
