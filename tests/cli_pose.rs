@@ -78,6 +78,18 @@ fn register_estimate_and_evaluate_on_shards() {
     let overlay = image::open(pose.with_extension("png")).unwrap();
     assert_eq!((overlay.width(), overlay.height()), (640, 480));
 
+    // The latent loss in both stages (configs/pose/latent.toml's coarse stage scores with it alone).
+    let latent_search =
+        TINY_SEARCH.replace("[pose.coarse.weights]\ndepth = 1.0", "[pose.coarse.weights]\nlatent = 1.0");
+    let latent_search =
+        latent_search.replace("[pose.refine.weights]\ndepth = 1.0", "[pose.refine.weights]\ndepth = 1.0\nlatent = 0.2");
+    assert_ne!(latent_search, TINY_SEARCH);
+    std::fs::write(&search, latent_search).unwrap();
+    ok(estimate.output().unwrap());
+    let q: serde_json::Value = serde_json::from_slice(&std::fs::read(&pose).unwrap()).unwrap();
+    assert!(q["loss"].as_f64().unwrap().is_finite() && q["loss"] != p["loss"], "{q} vs {p}");
+    std::fs::write(&search, TINY_SEARCH).unwrap();
+
     let report = tmp.path().join("report");
     let mut evaluate = bin();
     evaluate.args(["evaluate", "--format", "shards", "--dataset"]).arg(&data).arg("--out").arg(&report);

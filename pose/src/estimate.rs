@@ -5,11 +5,12 @@ use std::time::Instant;
 
 use latentfusion_core::Rigid;
 
-use crate::coarse::{Candidate, CoarseError, coarse_search, initial_translation};
+use crate::coarse::{Candidate, CoarseError, coarse_search_with, initial_translation};
 use crate::config::PoseConfig;
 use crate::frame::ScoringFrame;
+use crate::latent::{LatentLoss, NetworkRenderer};
 use crate::query::Query;
-use crate::refine::refine;
+use crate::refine::{CandidateLoss, refine, refine_with};
 use crate::renderer::PoseRenderer;
 
 /// Why no pose came out.
@@ -45,16 +46,33 @@ impl Estimate {
     }
 }
 
-/// Estimates the object's pose in `query` with `config`.
-pub fn estimate(renderer: &dyn PoseRenderer, query: &Query, config: &PoseConfig) -> Result<Estimate, EstimateError> {
+/// Estimates the object's pose in `query` with `config`, through the network: the latent loss
+/// (the stages' `weights.latent`, metric `refine.latent_metric`) joins the image losses where weighted.
+pub fn estimate(renderer: &NetworkRenderer, query: &Query, config: &PoseConfig) -> Result<Estimate, EstimateError> {
+    let latent =
+        |weight: f32| (weight != 0.0).then(|| LatentLoss::new(renderer, query, weight, config.refine.latent_metric));
+    let (coarse, refine) = (latent(config.coarse.weights.latent), latent(config.refine.weights.latent));
+    let coarse_extra = coarse.as_ref().map(|l| l as &dyn CandidateLoss);
+    let refine_extra = refine.as_ref().map(|l| l as &dyn CandidateLoss);
+    estimate_with(renderer, query, config, coarse_extra, refine_extra)
+}
+
+/// Estimates the object's pose in `query` with any renderer and optional extra terms per stage.
+pub fn estimate_with(
+    renderer: &dyn PoseRenderer,
+    query: &Query,
+    config: &PoseConfig,
+    coarse_extra: Option<&dyn CandidateLoss>,
+    refine_extra: Option<&dyn CandidateLoss>,
+) -> Result<Estimate, EstimateError> {
     let start = Instant::now();
-    let coarse = coarse_search(renderer, query, &config.coarse)?;
+    let coarse = coarse_search_with(renderer, query, &config.coarse, coarse_extra)?;
     let refined = if config.refine.num_iters == 0 {
         Vec::new()
     } else {
         let frame =
             scoring_frame(renderer, query, initial_translation(query).map_err(CoarseError::from)?, &config.coarse);
-        refine(renderer, &frame, &coarse, &config.refine)
+        refine_with(renderer, &frame, &coarse, &config.refine, refine_extra)
     };
     let best = refined.first().or(coarse.first()).copied().ok_or(EstimateError::NoCandidates)?;
     Ok(Estimate { pose: best.pose, loss: best.loss, seconds: start.elapsed().as_secs_f64(), coarse, refined })

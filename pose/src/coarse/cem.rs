@@ -18,6 +18,7 @@ use super::lattice::{LatticeOptions, evenly_distributed_quats};
 use crate::frame::{FrameTarget, PoseBatch, ScoringFrame, values};
 use crate::losses::{LossWeights, frame_losses};
 use crate::query::Query;
+use crate::refine::CandidateLoss;
 use crate::renderer::PoseRenderer;
 
 /// The search's parameters of one pose: translation then log-quaternion.
@@ -57,9 +58,19 @@ pub fn coarse_search(
     query: &Query,
     config: &CoarseConfig,
 ) -> Result<Vec<Candidate>, CoarseError> {
+    coarse_search_with(renderer, query, config, None)
+}
+
+/// [`coarse_search`] with an `extra` term (the latent loss) added to every candidate's image loss.
+pub fn coarse_search_with(
+    renderer: &dyn PoseRenderer,
+    query: &Query,
+    config: &CoarseConfig,
+    extra: Option<&dyn CandidateLoss>,
+) -> Result<Vec<Candidate>, CoarseError> {
     config.validate()?;
     let t0 = initial_translation(query)?;
-    let scorer = Scorer::new(renderer, query, t0, config);
+    let scorer = Scorer::new(renderer, query, t0, config, extra);
     Ok(cross_entropy(|poses| scorer.score(poses), t0, config)?)
 }
 
@@ -147,17 +158,25 @@ struct Scorer<'a> {
     weights: LossWeights,
     batch_size: usize,
     device: Device,
+    /// An extra per-candidate term (the latent loss).
+    extra: Option<&'a dyn CandidateLoss>,
 }
 
 impl<'a> Scorer<'a> {
-    fn new(renderer: &'a dyn PoseRenderer, query: &Query, t0: Vec3, config: &CoarseConfig) -> Scorer<'a> {
+    fn new(
+        renderer: &'a dyn PoseRenderer,
+        query: &Query,
+        t0: Vec3,
+        config: &CoarseConfig,
+        extra: Option<&'a dyn CandidateLoss>,
+    ) -> Scorer<'a> {
         // ScoringFrame sizes its window from a zoom box of `frame_size` px; scale the margin so the
         // window is `frame_margin` × the renderer's crop.
         let margin = config.frame_margin * renderer.size() as f32 / config.frame_size as f32;
         let frame = ScoringFrame::new(query, t0, config.frame_size, renderer.camera_dist(), margin);
         let device = Device::flex();
         let target = frame.target(&device);
-        Scorer { renderer, frame, target, weights: config.weights, batch_size: config.batch_size, device }
+        Scorer { renderer, frame, target, weights: config.weights, batch_size: config.batch_size, device, extra }
     }
 
     /// The loss of each pose, scored `batch_size` at a time.
@@ -167,7 +186,11 @@ impl<'a> Scorer<'a> {
             .flat_map(|chunk| {
                 let batch = PoseBatch::from_poses(chunk, &self.device);
                 let pred = self.frame.predict(self.renderer, &batch);
-                values(frame_losses(&pred, &self.target, &self.weights))
+                let loss = frame_losses(&pred, &self.target, &self.weights);
+                values(match self.extra {
+                    Some(extra) => loss + extra.loss(&batch, &pred),
+                    None => loss,
+                })
             })
             .collect()
     }
