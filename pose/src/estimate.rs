@@ -5,9 +5,8 @@ use std::time::Instant;
 
 use latentfusion_core::Rigid;
 
-use crate::coarse::{Candidate, CoarseError, coarse_search_with, initial_translation};
+use crate::coarse::{Candidate, CoarseError, coarse_search_with, initial_translation, scoring_frame};
 use crate::config::PoseConfig;
-use crate::frame::ScoringFrame;
 use crate::latent::{LatentLoss, NetworkRenderer};
 use crate::query::Query;
 use crate::refine::{CandidateLoss, refine, refine_with};
@@ -98,15 +97,4 @@ pub fn refine_from(
         coarse: candidates,
         refined,
     })
-}
-
-/// The scoring window of the coarse search at `centre` (also the refinement's).
-fn scoring_frame(
-    renderer: &dyn PoseRenderer,
-    query: &Query,
-    centre: glam::Vec3,
-    config: &crate::coarse::CoarseConfig,
-) -> ScoringFrame {
-    let margin = config.frame_margin * renderer.size() as f32 / config.frame_size as f32;
-    ScoringFrame::new(query, centre, config.frame_size, renderer.camera_dist(), margin)
 }

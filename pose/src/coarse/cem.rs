@@ -74,6 +74,14 @@ pub fn coarse_search_with(
     Ok(cross_entropy(|poses| scorer.score(poses), t0, config)?)
 }
 
+/// The search's scoring window around `centre`: `frame_size`² pixels over `frame_margin` × the
+/// renderer's zoom crop there (the refinement scores in the same window).
+pub fn scoring_frame(renderer: &dyn PoseRenderer, query: &Query, centre: Vec3, config: &CoarseConfig) -> ScoringFrame {
+    // ScoringFrame sizes its window from a zoom box of `frame_size` px: scale the margin to the crop.
+    let margin = config.frame_margin * renderer.size() as f32 / config.frame_size as f32;
+    ScoringFrame::new(query, centre, config.frame_size, renderer.camera_dist(), margin)
+}
+
 /// The cross-entropy method from lattice rotations at `t0`, with `score` giving one loss per pose
 /// (lower is better). Deterministic for `config.seed` when `score` is.
 ///
@@ -170,10 +178,7 @@ impl<'a> Scorer<'a> {
         config: &CoarseConfig,
         extra: Option<&'a dyn CandidateLoss>,
     ) -> Scorer<'a> {
-        // ScoringFrame sizes its window from a zoom box of `frame_size` px; scale the margin so the
-        // window is `frame_margin` × the renderer's crop.
-        let margin = config.frame_margin * renderer.size() as f32 / config.frame_size as f32;
-        let frame = ScoringFrame::new(query, t0, config.frame_size, renderer.camera_dist(), margin);
+        let frame = scoring_frame(renderer, query, t0, config);
         let device = Device::flex();
         let target = frame.target(&device);
         Scorer { renderer, frame, target, weights: config.weights, batch_size: config.batch_size, device, extra }

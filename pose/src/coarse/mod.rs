@@ -9,7 +9,7 @@ pub mod gmm;
 pub mod init;
 pub mod lattice;
 
-pub use cem::{CoarseError, coarse_search, coarse_search_with, cross_entropy, elite_count};
+pub use cem::{CoarseError, coarse_search, coarse_search_with, cross_entropy, elite_count, scoring_frame};
 pub use config::{CoarseConfig, ConfigError};
 pub use init::{InitError, initial_translation};
 pub use lattice::{LatticeOptions, evenly_distributed_quats};

@@ -15,7 +15,7 @@ use latentfusion_core::Rigid;
 use latentfusion_core::fsutil::write_atomic;
 use latentfusion_core::view::View;
 use latentfusion_trainer::config::LatentFusionConfig;
-use latentfusion_trainer::eval::farthest_point_sampling;
+use latentfusion_trainer::eval::{farthest_point_sampling, write_png};
 use latentfusion_trainer::latentfusion::LatentFusion;
 
 use crate::config::PoseConfig;
@@ -212,7 +212,5 @@ fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), Evaluate
 
 /// Writes a PNG atomically.
 pub fn save_png(path: &Path, image: &RgbImage) -> Result<(), EvaluateError> {
-    let mut bytes = Vec::new();
-    image.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| write_error(path, e))?;
-    write_atomic(path, &bytes).map_err(|e| write_error(path, e))
+    write_png(image, path).map_err(|e| write_error(path, e))
 }

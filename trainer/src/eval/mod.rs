@@ -22,7 +22,7 @@ use std::path::PathBuf;
 pub use baselines::{CropCamera, reproject, sphere};
 pub use load::{EvalObject, LoadedModel, ObjectSource, load_model, load_safetensors};
 pub use metrics::{DepthMask, Metrics, denormalize_depth, view_metrics};
-pub use report::{Baselines, GridRow, ObjectReport, Report, predictions_grid};
+pub use report::{Baselines, GridRow, ObjectReport, Report, predictions_grid, write_png};
 pub use run::{EvalOptions, eval_recon, evaluate_object};
 pub use select::{farthest_point_sampling, nearest_in_rotation, rotation_angle};
 
