@@ -125,10 +125,17 @@ pub struct ScoringFrame {
 }
 
 impl ScoringFrame {
-    /// The window of side `margin` × the zoom box of an object at `centre` (camera frame), sampled at
-    /// `size`² pixel centres (nearest neighbour; outside the image counts as background, depth 0).
-    pub fn new(query: &Query, centre: Vec3, size: usize, camera_dist: f32, margin: f32) -> ScoringFrame {
-        let zoom = Viewport::zoom(&query.intrinsics, centre, size as u32, camera_dist);
+    /// The window of side `margin` × the zoom box (`crop` px at zoom `camera_dist`) of an object at
+    /// `centre` (camera frame), sampled at `size`² pixel centres (nearest neighbour; outside the image
+    /// counts as background, depth 0).
+    pub fn new(
+        query: &Query,
+        centre: Vec3,
+        (crop, camera_dist): (usize, f32),
+        size: usize,
+        margin: f32,
+    ) -> ScoringFrame {
+        let zoom = Viewport::zoom(&query.intrinsics, centre, crop as u32, camera_dist);
         let (cx, cy) = (0.5 * (zoom.x0 + zoom.x1), 0.5 * (zoom.y0 + zoom.y1));
         let half = 0.5 * margin * zoom.width();
         let viewport = Viewport { x0: cx - half, y0: cy - half, x1: cx + half, y1: cy + half };

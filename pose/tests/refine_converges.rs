@@ -45,7 +45,7 @@ fn refinement_converges_from_perturbed_poses_through_a_differentiable_test_rende
     let query = renderer.query(K, truth);
     // The frame is centred on a slightly wrong initial translation, as the coarse stage gives it.
     let centre = truth.translation + Vec3::new(0.02, -0.01, 0.03);
-    let frame = ScoringFrame::new(&query, centre, 48, renderer.camera_dist(), 1.25);
+    let frame = ScoringFrame::new(&query, centre, (48, renderer.camera_dist()), 48, 1.25);
     let candidates = perturbed(&truth, 12, 11);
     let refined = refine(&renderer, &frame, &candidates, &RefineConfig::adam_slow());
 

@@ -77,9 +77,8 @@ pub fn coarse_search_with(
 /// The search's scoring window around `centre`: `frame_size`² pixels over `frame_margin` × the
 /// renderer's zoom crop there (the refinement scores in the same window).
 pub fn scoring_frame(renderer: &dyn PoseRenderer, query: &Query, centre: Vec3, config: &CoarseConfig) -> ScoringFrame {
-    // ScoringFrame sizes its window from a zoom box of `frame_size` px: scale the margin to the crop.
-    let margin = config.frame_margin * renderer.size() as f32 / config.frame_size as f32;
-    ScoringFrame::new(query, centre, config.frame_size, renderer.camera_dist(), margin)
+    let crop = (renderer.size(), renderer.camera_dist());
+    ScoringFrame::new(query, centre, crop, config.frame_size, config.frame_margin)
 }
 
 /// The cross-entropy method from lattice rotations at `t0`, with `score` giving one loss per pose

@@ -139,7 +139,7 @@ mod tests {
     fn candidates_are_scored_independently_in_range_and_with_gradients() {
         let (renderer, _) = renderer();
         let (query, truth) = query();
-        let frame = ScoringFrame::new(&query, truth.translation, 24, renderer.camera_dist(), 1.2);
+        let frame = ScoringFrame::new(&query, truth.translation, (24, renderer.camera_dist()), 24, 1.2);
         let poses = candidates(truth);
         let cosine = LatentLoss::new(&renderer, &query, 0.5, LatentMetric::Cosine);
         let plain = Device::flex();
@@ -160,7 +160,7 @@ mod tests {
     fn refine_takes_the_latent_term() {
         let (renderer, _) = renderer();
         let (query, truth) = query();
-        let frame = ScoringFrame::new(&query, truth.translation, 24, renderer.camera_dist(), 1.2);
+        let frame = ScoringFrame::new(&query, truth.translation, (24, renderer.camera_dist()), 24, 1.2);
         let latent = LatentLoss::new(&renderer, &query, 0.2, LatentMetric::Cosine);
         let start: Vec<Candidate> = candidates(truth).map(|pose| Candidate { pose, loss: f32::INFINITY }).into();
         let config = RefineConfig { num_iters: 2, ..RefineConfig::adam_latent() };

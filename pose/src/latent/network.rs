@@ -95,7 +95,7 @@ mod tests {
         let (renderer, _) = renderer();
         let (query, truth) = query();
         let pose = Rigid { translation: Vec3::new(0.05, -0.02, 2.6), ..truth };
-        let frame = ScoringFrame::new(&query, pose.translation, 24, renderer.camera_dist(), 1.2);
+        let frame = ScoringFrame::new(&query, pose.translation, (24, renderer.camera_dist()), 24, 1.2);
         let weights = LossWeights { depth: 1.0, ov_depth: 0.3, ..LossWeights::default() };
         let loss = |device: &Device| {
             let mut poses = PoseBatch::from_poses(&[pose, pose], device);
