@@ -19,9 +19,10 @@ use raytracer::RayTracer;
 const CROP: usize = 48;
 /// Object units the crop spans at any depth (the object's diameter is 1).
 const CROP_SPAN: f32 = 1.4;
-/// The bar is 95% within (5°, 5 cm); this search config measured 19/50 (38%) here, the rest
-/// mostly in the 90° / 180° near-symmetries of four-legged chairs (see the coarse module's report).
-const MIN_RATE: f32 = 0.3;
+/// The bar is 95% within (5°, 5 cm); this search config measured 34/50 (68%) here. The misses
+/// are 90° / 180° turns of four-legged chairs, 5-12° near misses and depth (z) errors over 5 cm, and in
+/// each one checked the true pose scores lower than the pose found: the search, not the loss, is the limit.
+const MIN_RATE: f32 = 0.6;
 
 /// The original camera at half resolution (320 × 240).
 fn query_camera() -> Intrinsics {
@@ -49,18 +50,20 @@ fn random_pose(rng: &mut impl Rng) -> Rigid {
     }
 }
 
-/// `cross_entropy_quick` made to converge: 4× the draws per iteration and no flips, a steeper elite
-/// schedule (256 → 6 over 15 iterations) and noise of 1.7° (half-angle ω) and 2 cm, so that its best
-/// samples land within a few degrees; a 32 px scoring frame.
+/// The multi-start search (`num_starts`): a scored lattice of 1536 rotations, searches of 8 iterations
+/// x 64 draws (64 → 6 elites) from its 6 best distinct rotations, then a final one around the best;
+/// noise of 1.7° (half-angle ω) and 2 cm; a 64 px scoring frame.
 fn test_config() -> CoarseConfig {
     CoarseConfig {
-        num_samples: 256,
-        num_iters: 15,
+        num_samples: 64,
+        num_gmm_components: 24,
+        num_iters: 8,
         num_elites: 6,
+        num_starts: 6,
         sample_flipped: false,
         quaternion_std: 0.03,
         translation_std: 0.02,
-        frame_size: 32,
+        frame_size: 64,
         batch_size: 64,
         ..CoarseConfig::quick()
     }
@@ -91,11 +94,17 @@ fn search_is_deterministic_and_ranked() {
     let tracer = tracer(0);
     let query = tracer.query(&query_camera(), &random_pose(&mut seed::rng(7, &[0, 0])));
     let config = CoarseConfig { num_samples: 16, num_iters: 3, num_elites: 6, ranking_size: 5, ..test_config() };
-    let config = CoarseConfig { sample_flipped: true, num_gmm_components: 3, frame_size: 16, ..config };
+    let config = CoarseConfig { sample_flipped: true, num_gmm_components: 3, num_starts: 0, frame_size: 16, ..config };
     let first = coarse_search(&tracer, &query, &config).expect("valid query");
     assert_eq!(first.len(), 5);
     assert!(first.windows(2).all(|w| w[0].loss <= w[1].loss) && first[0].loss.is_finite());
     assert_eq!(coarse_search(&tracer, &query, &config).expect("valid query"), first);
-    let other = coarse_search(&tracer, &query, &CoarseConfig { seed: 9, ..config }).expect("valid query");
+    let other = coarse_search(&tracer, &query, &CoarseConfig { seed: 9, ..config.clone() }).expect("valid query");
     assert_ne!(other, first);
+    // The multi-start search is as deterministic and ranked.
+    let multi = CoarseConfig { num_starts: 2, ..config };
+    let found = coarse_search(&tracer, &query, &multi).expect("valid query");
+    assert_eq!(found.len(), 5);
+    assert!(found.windows(2).all(|w| w[0].loss <= w[1].loss));
+    assert_eq!(coarse_search(&tracer, &query, &multi).expect("valid query"), found);
 }

@@ -2,6 +2,8 @@
 //! `CrossEntropyPoseEstimator`): a mixture fitted to lattice rotations at the initial translation,
 //! then per iteration draws from the blend of the previous and current mixture plus Gaussian noise,
 //! their three 180° flips, scoring in one frame, an exponentially shrinking elite set and a refit.
+//! With `num_starts` > 0 the same iterations run from several scored lattice rotations instead
+//! ([`super::starts`], this port).
 
 use burn::tensor::Device;
 use glam::{Quat, Vec3};
@@ -15,6 +17,7 @@ use super::config::{CoarseConfig, ConfigError};
 use super::gmm::{Gmm, standard_normal};
 use super::init::{InitError, initial_translation};
 use super::lattice::{LatticeOptions, evenly_distributed_quats};
+use super::starts::multi_start;
 use crate::frame::{FrameTarget, PoseBatch, ScoringFrame, values};
 use crate::losses::{LossWeights, frame_losses};
 use crate::query::Query;
@@ -22,7 +25,7 @@ use crate::refine::CandidateLoss;
 use crate::renderer::PoseRenderer;
 
 /// The search's parameters of one pose: translation then log-quaternion.
-type Params = [f64; 6];
+pub(super) type Params = [f64; 6];
 
 /// Random streams of the search under the config's seed.
 const LATTICE_STREAM: u64 = 0;
@@ -82,7 +85,8 @@ pub fn scoring_frame(renderer: &dyn PoseRenderer, query: &Query, centre: Vec3, c
 }
 
 /// The cross-entropy method from lattice rotations at `t0`, with `score` giving one loss per pose
-/// (lower is better). Deterministic for `config.seed` when `score` is.
+/// (lower is better); from `config.num_starts` scored lattice rotations when that is positive
+/// ([`multi_start`]). Deterministic for `config.seed` when `score` is.
 ///
 /// # Panics
 /// When `score` returns a different number of losses than it was given poses.
@@ -95,30 +99,56 @@ pub fn cross_entropy(
     let options = LatticeOptions { upright: config.init_upright, hemisphere: config.init_hemisphere };
     let mut rng = seed::rng(config.seed, &[LATTICE_STREAM]);
     let lattice = evenly_distributed_quats(config.num_gmm_components * config.num_samples, &mut rng, options);
-    let params: Vec<Params> = lattice.iter().map(|&q| to_params(&Rigid::from_quat(q, t0))).collect();
-    let mut gmm = fit(&params, config, 0);
+    let lattice: Vec<Rigid> = lattice.iter().map(|&q| Rigid::from_quat(q, t0)).collect();
+    if config.num_starts > 0 {
+        return Ok(multi_start(&score, lattice, config));
+    }
+    let params: Vec<Params> = lattice.iter().map(to_params).collect();
+    Ok(iterate(&score, fit(&params, config, &[FIT_STREAM, 0]), config, &[]))
+}
+
+/// The iterations from the mixture `gmm`: draws from its blend with the previous one, scoring, elites
+/// and a refit; the best `config.ranking_size` poses seen. `stream` keeps the random draws of
+/// separate searches apart.
+pub(super) fn iterate(
+    score: &dyn Fn(&[Rigid]) -> Vec<f32>,
+    mut gmm: Gmm<6>,
+    config: &CoarseConfig,
+    stream: &[u64],
+) -> Vec<Candidate> {
+    let path = |kind: u64, step: usize| [&[kind, step as u64], stream].concat();
     let mut previous: Option<Gmm<6>> = None;
     let mut ranking: Vec<Candidate> = Vec::new();
     for step in 0..config.num_iters {
         let blend = previous.as_ref().map(|p| Gmm::blend(p, &gmm, config.learning_rate as f64));
-        let mut rng = seed::rng(config.seed, &[SAMPLE_STREAM, step as u64]);
-        let poses = sample_poses(blend.as_ref().unwrap_or(&gmm), config, &mut rng);
-        let losses = score(&poses);
-        assert_eq!(losses.len(), poses.len(), "cross_entropy: one loss per pose");
-        let scored = sorted(poses.into_iter().zip(losses).map(|(pose, loss)| Candidate { pose, loss }).collect());
+        let mut rng = seed::rng(config.seed, &path(SAMPLE_STREAM, step));
+        let scored = score_sorted(score, sample_poses(blend.as_ref().unwrap_or(&gmm), config, &mut rng));
         let elites = elite_count(config.num_samples, config.num_elites, config.num_iters, step).min(scored.len());
         let elite_params: Vec<Params> = scored[..elites].iter().map(|c| to_params(&c.pose)).collect();
-        previous = Some(std::mem::replace(&mut gmm, fit(&elite_params, config, step + 1)));
+        previous = Some(std::mem::replace(&mut gmm, fit(&elite_params, config, &path(FIT_STREAM, step + 1))));
         tracing::debug!(step, elites, best = scored[0].loss, "coarse search iteration");
-        ranking.extend(scored);
-        ranking = sorted(ranking);
-        ranking.truncate(config.ranking_size);
+        ranking = ranked(ranking, scored, config.ranking_size);
     }
-    Ok(ranking)
+    ranking
 }
 
-fn fit(params: &[Params], config: &CoarseConfig, step: usize) -> Gmm<6> {
-    Gmm::fit(params, config.num_gmm_components, &mut seed::rng(config.seed, &[FIT_STREAM, step as u64]))
+/// `poses` scored by `score` and sorted by loss.
+pub(super) fn score_sorted(score: &dyn Fn(&[Rigid]) -> Vec<f32>, poses: Vec<Rigid>) -> Vec<Candidate> {
+    let losses = score(&poses);
+    assert_eq!(losses.len(), poses.len(), "cross_entropy: one loss per pose");
+    sorted(poses.into_iter().zip(losses).map(|(pose, loss)| Candidate { pose, loss }).collect())
+}
+
+/// The best `size` of `ranking` and `scored` together.
+pub(super) fn ranked(mut ranking: Vec<Candidate>, scored: Vec<Candidate>, size: usize) -> Vec<Candidate> {
+    ranking.extend(scored);
+    ranking = sorted(ranking);
+    ranking.truncate(size);
+    ranking
+}
+
+fn fit(params: &[Params], config: &CoarseConfig, path: &[u64]) -> Gmm<6> {
+    Gmm::fit(params, config.num_gmm_components, &mut seed::rng(config.seed, path))
 }
 
 /// Candidates sorted by loss, NaN last; ties keep their order.
@@ -128,7 +158,7 @@ fn sorted(mut candidates: Vec<Candidate>) -> Vec<Candidate> {
     candidates
 }
 
-fn to_params(pose: &Rigid) -> Params {
+pub(super) fn to_params(pose: &Rigid) -> Params {
     let (t, w) = (pose.translation, qlog(pose.quat()));
     [t.x, t.y, t.z, w.x, w.y, w.z].map(f64::from)
 }

@@ -27,6 +27,10 @@ pub struct CoarseConfig {
     pub init_upright: bool,
     /// Lattice viewpoints are in the object's upper (+z) hemisphere only.
     pub init_hemisphere: bool,
+    /// 0: the original's mixture search from the unscored lattice. N > 0: the lattice is scored and
+    /// the search runs from its N best distinct rotations, `num_samples` draws per iteration each
+    /// ([`super::starts`], this port).
+    pub num_starts: usize,
     /// σ of the Gaussian noise added to every sampled translation (object units).
     pub translation_std: f32,
     /// σ of the Gaussian noise added to every sampled log-quaternion ω (radians, half-angle).
@@ -72,6 +76,7 @@ impl CoarseConfig {
             sample_flipped: true,
             init_upright: false,
             init_hemisphere: false,
+            num_starts: 0,
             translation_std: 0.01,
             quaternion_std: 10f32.to_radians(),
             weights: LossWeights { depth: 1.0, ..LossWeights::default() },
@@ -136,8 +141,10 @@ impl CoarseConfig {
         if self.num_gmm_components == 0 {
             return bad("num_gmm_components", "must be at least 1");
         }
-        if self.num_elites < self.num_gmm_components || self.num_elites > self.num_samples {
-            return bad("num_elites", "must lie in [num_gmm_components, num_samples]");
+        // The multi-start searches fit one Gaussian each.
+        let components = if self.num_starts > 0 { 1 } else { self.num_gmm_components };
+        if self.num_elites < components || self.num_elites > self.num_samples {
+            return bad("num_elites", "must lie in [num_gmm_components (1 with num_starts), num_samples]");
         }
         if !(0.0..=1.0).contains(&self.learning_rate) {
             return bad("learning_rate", "α must lie in [0, 1]");

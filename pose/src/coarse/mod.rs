@@ -8,6 +8,7 @@ pub mod config;
 pub mod gmm;
 pub mod init;
 pub mod lattice;
+pub mod starts;
 
 pub use cem::{CoarseError, coarse_search, coarse_search_with, cross_entropy, elite_count, scoring_frame};
 pub use config::{CoarseConfig, ConfigError};
