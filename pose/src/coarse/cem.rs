@@ -25,7 +25,7 @@ use crate::refine::CandidateLoss;
 use crate::renderer::PoseRenderer;
 
 /// The search's parameters of one pose: translation then log-quaternion.
-pub(super) type Params = [f64; 6];
+type Params = [f64; 6];
 
 /// Random streams of the search under the config's seed.
 const LATTICE_STREAM: u64 = 0;
@@ -158,7 +158,7 @@ fn sorted(mut candidates: Vec<Candidate>) -> Vec<Candidate> {
     candidates
 }
 
-pub(super) fn to_params(pose: &Rigid) -> Params {
+fn to_params(pose: &Rigid) -> Params {
     let (t, w) = (pose.translation, qlog(pose.quat()));
     [t.x, t.y, t.z, w.x, w.y, w.z].map(f64::from)
 }
