@@ -5,6 +5,11 @@ mod cli;
 
 use clap::Parser;
 
+/// mimalloc keeps freed tensor buffers for reuse; glibc malloc hands large ones back to the kernel and
+/// page-faults them in again on the next allocation (the coarse search spent 44% of its time there).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> std::process::ExitCode {
     let args = cli::Cli::parse();
     cli::init_logging(args.verbose, args.quiet);

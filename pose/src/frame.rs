@@ -3,6 +3,7 @@
 //! resolution after uncropping (`pose/utils.py`); one fixed window keeps the losses of all candidates
 //! comparable at a fraction of the cost, and its pixels cover the object at any plausible pose.
 
+use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::{Mat3, Vec3};
 use latentfusion_core::{Intrinsics, Rigid, Viewport};
@@ -12,6 +13,9 @@ use latentfusion_trainer::transform::CameraBatch;
 
 use crate::query::Query;
 use crate::renderer::{PoseRenderer, Rendered};
+
+/// The smallest resampled mask weight that depth is divided by (depth is ~0 below it anyway).
+const SILHOUETTE_EPS: f32 = 1e-4;
 
 /// B object-to-camera poses as tensors (differentiable where they come from parameters).
 #[derive(Clone, Debug)]
@@ -103,7 +107,8 @@ pub struct FrameTarget {
 /// B candidates rendered into the frame, each `[B, 1, R, R]`.
 #[derive(Clone, Debug)]
 pub struct FramePrediction {
-    /// Predicted z-depth times the predicted mask probability, D̂·M̂ (0 outside the render's crop).
+    /// Predicted z-depth times the predicted mask probability, D̂·M̂ (0 outside the render's crop); D̂
+    /// is resampled weighted by the render's own mask (the original resamples it nearest).
     pub depth: Tensor<4>,
     /// Mask probability M̂ = σ(resampled logits), as the original (0 outside the render's crop).
     pub mask: Tensor<4>,
@@ -157,6 +162,16 @@ impl ScoringFrame {
         ScoringFrame { intrinsics: query.intrinsics, viewport, size, depth, mask }
     }
 
+    /// The query mask sampled at the frame's pixels, row-major, in {0, 1}.
+    pub fn mask_values(&self) -> &[f32] {
+        &self.mask
+    }
+
+    /// The query z-depth sampled at the frame's pixels, row-major (0 where unknown).
+    pub fn depth_values(&self) -> &[f32] {
+        &self.depth
+    }
+
     /// The query's targets on `device`.
     pub fn target(&self, device: &Device) -> FrameTarget {
         let r = self.size;
@@ -179,8 +194,11 @@ impl ScoringFrame {
         let inside = inside.reshape([b, 1, self.size, self.size]);
         let uncrop =
             |x: Tensor<4>| grid_sample_3d(x.unsqueeze_dim(2), grid.clone()).reshape([b, 1, self.size, self.size]);
-        let mask = burn::tensor::activation::sigmoid(uncrop(rendered.mask_logits.clone())) * inside.clone();
-        let depth = uncrop(z) * mask.clone();
+        let mask = sigmoid(uncrop(rendered.mask_logits.clone())) * inside.clone();
+        // Depth is resampled over the render's silhouette only (weighted by its mask), so that a frame
+        // pixel on an edge does not blend the object's depth with the background's.
+        let prob = sigmoid(rendered.mask_logits.clone());
+        let depth = uncrop(z * prob.clone()) / uncrop(prob).clamp_min(SILHOUETTE_EPS) * mask.clone();
         FramePrediction { depth, mask, rendered }
     }
 

@@ -15,14 +15,18 @@ use rand::Rng;
 use rayon::prelude::*;
 use raytracer::RayTracer;
 
+/// As the CLI's: glibc malloc page-faults the large frame tensors back in on every batch.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Crop side S of the test renderer.
 const CROP: usize = 48;
 /// Object units the crop spans at any depth (the object's diameter is 1).
 const CROP_SPAN: f32 = 1.4;
-/// The bar is 95% within (5°, 5 cm); this search config measured 34/50 (68%) here. The misses
-/// are 90° / 180° turns of four-legged chairs, 5-12° near misses and depth (z) errors over 5 cm, and in
-/// each one checked the true pose scores lower than the pose found: the search, not the loss, is the limit.
-const MIN_RATE: f32 = 0.6;
+/// The bar: 95% within (5°, 5 cm). This config measured 49/50; the one miss (5.3°) scores lower
+/// than the true pose. Without `align_translation` it was 34/50 (z errors over 5 cm, 90° / 180° turns of
+/// the chairs, 5-12° near misses), with it but 6 starts 46/50, with 10 starts but 6 iterations 46/50.
+const MIN_RATE: f32 = 0.95;
 
 /// The original camera at half resolution (320 × 240).
 fn query_camera() -> Intrinsics {
@@ -50,16 +54,18 @@ fn random_pose(rng: &mut impl Rng) -> Rigid {
     }
 }
 
-/// The multi-start search (`num_starts`): a scored lattice of 1536 rotations, searches of 8 iterations
-/// x 64 draws (64 → 6 elites) from its 6 best distinct rotations, then a final one around the best;
-/// noise of 1.7° (half-angle ω) and 2 cm; a 64 px scoring frame.
+/// The multi-start search (`num_starts`) with `align_translation`: a lattice of 1536 rotations scored
+/// twice (at the initial translation, then at the suggested ones), searches of 8 iterations x 64 draws
+/// (64 → 6 elites) from its 10 best distinct rotations, then a final one around the best; noise of
+/// 1.7° (half-angle ω) and 2 cm; a 64 px scoring frame.
 fn test_config() -> CoarseConfig {
     CoarseConfig {
         num_samples: 64,
         num_gmm_components: 24,
         num_iters: 8,
         num_elites: 6,
-        num_starts: 6,
+        num_starts: 10,
+        align_translation: true,
         sample_flipped: false,
         quaternion_std: 0.03,
         translation_std: 0.02,

@@ -13,6 +13,7 @@ use latentfusion_core::seed;
 use rand::Rng;
 
 use super::Candidate;
+use super::align::AlignTarget;
 use super::config::{CoarseConfig, ConfigError};
 use super::gmm::{Gmm, standard_normal};
 use super::init::{InitError, initial_translation};
@@ -26,6 +27,24 @@ use crate::renderer::PoseRenderer;
 
 /// The search's parameters of one pose: translation then log-quaternion.
 type Params = [f64; 6];
+
+/// A scoring function of the search: per pose its loss (lower is better) and the translation its
+/// render suggests ([`super::align`]; the pose's own translation without alignment).
+pub(super) type ScoreFn<'a> = &'a dyn Fn(&[Rigid]) -> Vec<(f32, Vec3)>;
+
+/// A scored pose and the translation its render suggests.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Scored {
+    pub candidate: Candidate,
+    pub aligned: Vec3,
+}
+
+impl Scored {
+    /// The pose's rotation at the suggested translation.
+    pub fn aligned_pose(&self) -> Rigid {
+        Rigid::from_quat(self.candidate.pose.quat(), self.aligned)
+    }
+}
 
 /// Random streams of the search under the config's seed.
 const LATTICE_STREAM: u64 = 0;
@@ -74,7 +93,7 @@ pub fn coarse_search_with(
     config.validate()?;
     let t0 = initial_translation(query)?;
     let scorer = Scorer::new(renderer, query, t0, config, extra);
-    Ok(cross_entropy(|poses| scorer.score(poses), t0, config)?)
+    Ok(search(&|poses| scorer.score(poses), t0, config)?)
 }
 
 /// The search's scoring window around `centre`: `frame_size`² pixels over `frame_margin` × the
@@ -95,27 +114,28 @@ pub fn cross_entropy(
     t0: Vec3,
     config: &CoarseConfig,
 ) -> Result<Vec<Candidate>, ConfigError> {
+    let unaligned = |poses: &[Rigid]| score(poses).into_iter().zip(poses).map(|(l, p)| (l, p.translation)).collect();
+    search(&unaligned, t0, config)
+}
+
+/// [`cross_entropy`] with a score that also suggests translations.
+fn search(score: ScoreFn, t0: Vec3, config: &CoarseConfig) -> Result<Vec<Candidate>, ConfigError> {
     config.validate()?;
     let options = LatticeOptions { upright: config.init_upright, hemisphere: config.init_hemisphere };
     let mut rng = seed::rng(config.seed, &[LATTICE_STREAM]);
     let lattice = evenly_distributed_quats(config.num_gmm_components * config.num_samples, &mut rng, options);
     let lattice: Vec<Rigid> = lattice.iter().map(|&q| Rigid::from_quat(q, t0)).collect();
     if config.num_starts > 0 {
-        return Ok(multi_start(&score, lattice, config));
+        return Ok(multi_start(score, lattice, config));
     }
     let params: Vec<Params> = lattice.iter().map(to_params).collect();
-    Ok(iterate(&score, fit(&params, config, &[FIT_STREAM, 0]), config, &[]))
+    Ok(iterate(score, fit(&params, config, &[FIT_STREAM, 0]), config, &[]))
 }
 
 /// The iterations from the mixture `gmm`: draws from its blend with the previous one, scoring, elites
-/// and a refit; the best `config.ranking_size` poses seen. `stream` keeps the random draws of
-/// separate searches apart.
-pub(super) fn iterate(
-    score: &dyn Fn(&[Rigid]) -> Vec<f32>,
-    mut gmm: Gmm<6>,
-    config: &CoarseConfig,
-    stream: &[u64],
-) -> Vec<Candidate> {
+/// (at their suggested translations) and a refit; the best `config.ranking_size` poses seen.
+/// `stream` keeps the random draws of separate searches apart.
+pub(super) fn iterate(score: ScoreFn, mut gmm: Gmm<6>, config: &CoarseConfig, stream: &[u64]) -> Vec<Candidate> {
     let path = |kind: u64, step: usize| [&[kind, step as u64], stream].concat();
     let mut previous: Option<Gmm<6>> = None;
     let mut ranking: Vec<Candidate> = Vec::new();
@@ -124,24 +144,34 @@ pub(super) fn iterate(
         let mut rng = seed::rng(config.seed, &path(SAMPLE_STREAM, step));
         let scored = score_sorted(score, sample_poses(blend.as_ref().unwrap_or(&gmm), config, &mut rng));
         let elites = elite_count(config.num_samples, config.num_elites, config.num_iters, step).min(scored.len());
-        let elite_params: Vec<Params> = scored[..elites].iter().map(|c| to_params(&c.pose)).collect();
+        let elite_params: Vec<Params> = scored[..elites].iter().map(|s| to_params(&s.aligned_pose())).collect();
         previous = Some(std::mem::replace(&mut gmm, fit(&elite_params, config, &path(FIT_STREAM, step + 1))));
-        tracing::debug!(step, elites, best = scored[0].loss, "coarse search iteration");
-        ranking = ranked(ranking, scored, config.ranking_size);
+        tracing::debug!(step, elites, best = scored[0].candidate.loss, "coarse search iteration");
+        ranking = ranked(ranking, scored.iter().map(|s| s.candidate), config.ranking_size);
     }
     ranking
 }
 
-/// `poses` scored by `score` and sorted by loss.
-pub(super) fn score_sorted(score: &dyn Fn(&[Rigid]) -> Vec<f32>, poses: Vec<Rigid>) -> Vec<Candidate> {
+/// `poses` scored by `score` and sorted by loss (NaN last; ties keep their order).
+pub(super) fn score_sorted(score: ScoreFn, poses: Vec<Rigid>) -> Vec<Scored> {
     let losses = score(&poses);
     assert_eq!(losses.len(), poses.len(), "cross_entropy: one loss per pose");
-    sorted(poses.into_iter().zip(losses).map(|(pose, loss)| Candidate { pose, loss }).collect())
+    let mut scored: Vec<Scored> = poses
+        .into_iter()
+        .zip(losses)
+        .map(|(pose, (loss, aligned))| Scored { candidate: Candidate { pose, loss }, aligned })
+        .collect();
+    scored.sort_by(|a, b| sort_key(&a.candidate).total_cmp(&sort_key(&b.candidate)));
+    scored
 }
 
-/// The best `size` of `ranking` and `scored` together.
-pub(super) fn ranked(mut ranking: Vec<Candidate>, scored: Vec<Candidate>, size: usize) -> Vec<Candidate> {
-    ranking.extend(scored);
+/// The best `size` of `ranking` and `more` together.
+pub(super) fn ranked(
+    mut ranking: Vec<Candidate>,
+    more: impl IntoIterator<Item = Candidate>,
+    size: usize,
+) -> Vec<Candidate> {
+    ranking.extend(more);
     ranking = sorted(ranking);
     ranking.truncate(size);
     ranking
@@ -153,9 +183,12 @@ fn fit(params: &[Params], config: &CoarseConfig, path: &[u64]) -> Gmm<6> {
 
 /// Candidates sorted by loss, NaN last; ties keep their order.
 fn sorted(mut candidates: Vec<Candidate>) -> Vec<Candidate> {
-    let key = |c: &Candidate| if c.loss.is_nan() { f32::INFINITY } else { c.loss };
-    candidates.sort_by(|a, b| key(a).total_cmp(&key(b)));
+    candidates.sort_by(|a, b| sort_key(a).total_cmp(&sort_key(b)));
     candidates
+}
+
+fn sort_key(c: &Candidate) -> f32 {
+    if c.loss.is_nan() { f32::INFINITY } else { c.loss }
 }
 
 fn to_params(pose: &Rigid) -> Params {
@@ -197,6 +230,8 @@ struct Scorer<'a> {
     device: Device,
     /// An extra per-candidate term (the latent loss).
     extra: Option<&'a dyn CandidateLoss>,
+    /// The query's side of the translation alignment, when `align_translation` is on.
+    align: Option<AlignTarget>,
 }
 
 impl<'a> Scorer<'a> {
@@ -210,21 +245,28 @@ impl<'a> Scorer<'a> {
         let frame = scoring_frame(renderer, query, t0, config);
         let device = Device::flex();
         let target = frame.target(&device);
-        Scorer { renderer, frame, target, weights: config.weights, batch_size: config.batch_size, device, extra }
+        let align = config.align_translation.then(|| AlignTarget::new(&frame));
+        let (weights, batch_size) = (config.weights, config.batch_size);
+        Scorer { renderer, frame, target, weights, batch_size, device, extra, align }
     }
 
-    /// The loss of each pose, scored `batch_size` at a time.
-    fn score(&self, poses: &[Rigid]) -> Vec<f32> {
+    /// The loss of each pose and its suggested translation, scored `batch_size` at a time.
+    fn score(&self, poses: &[Rigid]) -> Vec<(f32, Vec3)> {
         poses
             .chunks(self.batch_size)
             .flat_map(|chunk| {
                 let batch = PoseBatch::from_poses(chunk, &self.device);
                 let pred = self.frame.predict(self.renderer, &batch);
                 let loss = frame_losses(&pred, &self.target, &self.weights);
-                values(match self.extra {
+                let losses = values(match self.extra {
                     Some(extra) => loss + extra.loss(&batch, &pred),
                     None => loss,
-                })
+                });
+                let aligned = match &self.align {
+                    Some(align) => align.translations(&self.frame, chunk, &pred),
+                    None => chunk.iter().map(|p| p.translation).collect(),
+                };
+                losses.into_iter().zip(aligned).collect::<Vec<_>>()
             })
             .collect()
     }

@@ -31,6 +31,9 @@ pub struct CoarseConfig {
     /// the search runs from its N best distinct rotations, `num_samples` draws per iteration each
     /// ([`super::starts`], this port).
     pub num_starts: usize,
+    /// This port: each render also suggests the translation that moves its silhouette centroid and
+    /// depth onto the query's, and the searches refit (and start) at those ([`super::align`]).
+    pub align_translation: bool,
     /// σ of the Gaussian noise added to every sampled translation (object units).
     pub translation_std: f32,
     /// σ of the Gaussian noise added to every sampled log-quaternion ω (radians, half-angle).
@@ -77,6 +80,7 @@ impl CoarseConfig {
             init_upright: false,
             init_hemisphere: false,
             num_starts: 0,
+            align_translation: false,
             translation_std: 0.01,
             quaternion_std: 10f32.to_radians(),
             weights: LossWeights { depth: 1.0, ..LossWeights::default() },

@@ -3,6 +3,7 @@
 //! cross-entropy method over [t, log-quaternion ω] with a diagonal Gaussian mixture as its
 //! distribution. It returns the best candidates seen, ranked by loss, for the refinement.
 
+pub mod align;
 pub mod cem;
 pub mod config;
 pub mod gmm;

@@ -9,7 +9,7 @@ use latentfusion_core::Rigid;
 use latentfusion_core::rotation::angular_distance;
 
 use super::Candidate;
-use super::cem::{iterate, ranked, score_sorted};
+use super::cem::{ScoreFn, Scored, iterate, ranked, score_sorted};
 use super::config::CoarseConfig;
 use super::gmm::Gmm;
 
@@ -21,32 +21,44 @@ const START_STD_T: f64 = 0.05;
 const START_STD_W: f64 = 0.15;
 /// Draws per iteration of the final search, as a multiple of `num_samples`.
 pub const POLISH_DRAWS: usize = 4;
+/// Rounds in which, with `align_translation`, the ranked poses are also scored at the translations
+/// their renders suggest (the search's draws scatter t by σ; the suggestion is sharper).
+const SNAP_ROUNDS: usize = 2;
 
 /// The best `config.ranking_size` poses seen over the scored `lattice`, the searches from its best
 /// distinct rotations and a final search around the best of them with [`POLISH_DRAWS`]× the draws and
 /// a third of the spread. The lattice holds `num_gmm_components × num_samples` rotations, as in the
 /// original; each search fits a single Gaussian and draws no flips (the starts cover the other modes).
-pub fn multi_start(score: &dyn Fn(&[Rigid]) -> Vec<f32>, lattice: Vec<Rigid>, config: &CoarseConfig) -> Vec<Candidate> {
-    let scored = score_sorted(score, lattice);
+/// With `align_translation` the lattice is scored again at its suggested translations, and the
+/// searches start from those.
+pub(super) fn multi_start(score: ScoreFn, lattice: Vec<Rigid>, config: &CoarseConfig) -> Vec<Candidate> {
+    let mut scored = score_sorted(score, lattice);
+    let size = config.ranking_size;
+    let mut ranking = ranked(Vec::new(), scored.iter().map(|s| s.candidate), size);
+    if config.align_translation {
+        scored = score_sorted(score, scored.iter().map(Scored::aligned_pose).collect());
+        ranking = ranked(ranking, scored.iter().map(|s| s.candidate), size);
+    }
     let starts = distinct(&scored, config.num_starts);
     let local = CoarseConfig { num_gmm_components: 1, sample_flipped: false, ..config.clone() };
-    let mut ranking = ranked(Vec::new(), scored, config.ranking_size);
     for (i, start) in starts.iter().enumerate() {
-        ranking = ranked(ranking, search_from(score, start, 1.0, &local, i), config.ranking_size);
+        ranking = ranked(ranking, search_from(score, start, 1.0, &local, i), size);
     }
     let polish = CoarseConfig { num_samples: POLISH_DRAWS * config.num_samples, ..local };
     let best = ranking[0].pose;
-    ranked(ranking, search_from(score, &best, 1.0 / 3.0, &polish, starts.len()), config.ranking_size)
+    ranking = ranked(ranking, search_from(score, &best, 1.0 / 3.0, &polish, starts.len()), size);
+    if config.align_translation {
+        for _ in 0..SNAP_ROUNDS {
+            let suggested = score_sorted(score, ranking.iter().map(|c| c.pose).collect());
+            let snapped = score_sorted(score, suggested.iter().map(Scored::aligned_pose).collect());
+            ranking = ranked(ranking, snapped.iter().map(|s| s.candidate), size);
+        }
+    }
+    ranking
 }
 
 /// The cross-entropy iterations over offsets from `start`, from a Gaussian `spread` × the start σ.
-fn search_from(
-    score: &dyn Fn(&[Rigid]) -> Vec<f32>,
-    start: &Rigid,
-    spread: f64,
-    config: &CoarseConfig,
-    index: usize,
-) -> Vec<Candidate> {
+fn search_from(score: ScoreFn, start: &Rigid, spread: f64, config: &CoarseConfig, index: usize) -> Vec<Candidate> {
     let offset_score = |offsets: &[Rigid]| score(&offsets.iter().map(|o| about(start, o)).collect::<Vec<_>>());
     let found = iterate(&offset_score, start_gmm(start.translation, spread), config, &[index as u64]);
     found.into_iter().map(|c| Candidate { pose: about(start, &c.pose), ..c }).collect()
@@ -70,15 +82,16 @@ fn start_gmm(t: Vec3, spread: f64) -> Gmm<6> {
 }
 
 /// Up to `n` poses of `sorted`, best first, each at least [`MIN_SEPARATION`] in rotation from those
-/// before it.
-fn distinct(sorted: &[Candidate], n: usize) -> Vec<Rigid> {
+/// before it, at their suggested translations.
+fn distinct(sorted: &[Scored], n: usize) -> Vec<Rigid> {
     let mut starts: Vec<Rigid> = Vec::new();
-    for c in sorted {
+    for s in sorted {
         if starts.len() == n {
             break;
         }
-        if starts.iter().all(|s| angular_distance(s.quat(), c.pose.quat()) >= MIN_SEPARATION) {
-            starts.push(c.pose);
+        let pose = s.aligned_pose();
+        if starts.iter().all(|start| angular_distance(start.quat(), pose.quat()) >= MIN_SEPARATION) {
+            starts.push(pose);
         }
     }
     starts
@@ -92,17 +105,19 @@ mod tests {
 
     #[test]
     fn starts_are_the_best_poses_far_enough_apart() {
-        let pose = |deg: f32, loss: f32| Candidate {
-            pose: Rigid::from_quat(Quat::from_rotation_y(deg.to_radians()), Vec3::Z),
-            loss,
+        let pose = |deg: f32, loss: f32| Scored {
+            candidate: Candidate { pose: Rigid::from_quat(Quat::from_rotation_y(deg.to_radians()), Vec3::Z), loss },
+            aligned: Vec3::new(0.1, 0.0, 2.0),
         };
         let sorted = [pose(0.0, 0.1), pose(10.0, 0.2), pose(45.0, 0.3), pose(60.0, 0.4), pose(90.0, 0.5)];
         let starts = distinct(&sorted, 3);
         let angles: Vec<f32> = starts.iter().map(|s| angular_distance(s.quat(), Quat::IDENTITY).to_degrees()).collect();
         assert_eq!(angles.len(), 3);
         assert!([0.0, 45.0, 90.0].iter().zip(&angles).all(|(a, b)| (a - b).abs() < 1e-3), "{angles:?}");
+        // The starts sit at the suggested translations.
+        assert!(starts.iter().all(|s| s.translation == Vec3::new(0.1, 0.0, 2.0)));
         // An offset of identity is the start itself; offsets rotate in the camera frame.
-        let start = sorted[2].pose;
+        let start = starts[1];
         let same = about(&start, &Rigid::from_quat(Quat::IDENTITY, start.translation));
         assert!(angular_distance(same.quat(), start.quat()) < 1e-6);
         let turned = about(&start, &Rigid::from_quat(Quat::from_rotation_z(0.3), Vec3::Z));
