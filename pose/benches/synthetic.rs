@@ -23,6 +23,10 @@ use latentfusion_trainer::eval::{farthest_point_sampling, load_model};
 use rand::Rng;
 use serde_json::json;
 
+/// The CLI's allocator, so that seconds per query are what `latentfusion estimate` takes.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// One N(0, σ²) draw.
 fn normal(rng: &mut impl Rng, sigma: f32) -> f32 {
     sigma * latentfusion_pose::coarse::gmm::standard_normal(rng) as f32
