@@ -218,3 +218,60 @@ impl ScoringFrame {
         Tensor::stack::<4>(vec![gx, gy, gz], 3).reshape([b, 1, r, r, 3])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use image::{GrayImage, RgbImage};
+    use latentfusion_core::view::DepthImage;
+
+    use super::*;
+
+    /// A renderer whose 16 px crop is the object on its left half (d_n = 0.4, logit +10) and
+    /// background on the right (d_n = −1, logit −10), from any pose.
+    struct HalfPlane;
+
+    impl PoseRenderer for HalfPlane {
+        fn size(&self) -> usize {
+            16
+        }
+
+        fn camera_dist(&self) -> f32 {
+            2.0
+        }
+
+        fn render(&self, cameras: &CameraBatch) -> Rendered {
+            let device = cameras.translation.device();
+            let image = |on: f32, off: f32| {
+                let v: Vec<f32> = (0..256).map(|i| if i % 16 < 8 { on } else { off }).collect();
+                Tensor::<4>::from_data(TensorData::new(v, [1, 1, 16, 16]), &device)
+            };
+            Rendered { depth: image(0.4, -1.0), mask_logits: image(10.0, -10.0) }
+        }
+    }
+
+    #[test]
+    fn edge_pixels_keep_the_object_depth() {
+        let k = Intrinsics { fx: 100.0, fy: 100.0, cx: 32.0, cy: 32.0, width: 64, height: 64 };
+        let (w, h) = (64, 64);
+        let query = Query {
+            intrinsics: k,
+            color: RgbImage::new(w, h),
+            depth: DepthImage::new(w, h),
+            mask: GrayImage::new(w, h),
+        };
+        // The crop spans x ∈ [24, 40) at z = 2; a 21 px frame over 1.5 × that has a pixel centre at
+        // x = 32.0, half on the object's last column (centre 31.5) and half on the background's first.
+        let centre = Vec3::new(0.0, 0.0, 2.0);
+        let frame = ScoringFrame::new(&query, centre, (16, 2.0), 21, 1.5);
+        let device = Device::flex();
+        let pred = frame
+            .predict(&HalfPlane, &PoseBatch::from_poses(&[Rigid::from_quat(glam::Quat::IDENTITY, centre)], &device));
+        let (depth, mask) = (values(pred.depth), values(pred.mask));
+        let object_z = 2.0 + 0.4 * (DEPTH_RADIUS + DEPTH_EPS);
+        let edges = mask.iter().filter(|&&m| (0.05..0.95).contains(&m)).count();
+        assert!(edges > 0, "the frame samples the silhouette's edge");
+        for (d, m) in depth.iter().zip(&mask).filter(|(_, m)| **m > 0.05) {
+            assert!((d / m - object_z).abs() < 1e-3, "depth {} on mask {m}, object at {object_z}", d / m);
+        }
+    }
+}

@@ -2,7 +2,9 @@
 //! initial translation, and the cross-entropy iterations run from each of the best `num_starts` of
 //! them that lie at least [`MIN_SEPARATION`] apart, with one Gaussian over the pose's offset from its
 //! start. The original's single mixture collapses onto one mode, so near-symmetric objects (a chair
-//! turned by 90° or 180°) can end in a wrong mode that scores worse than the true pose.
+//! turned by 90° or 180°) can end in a wrong mode that scores worse than the true pose. With
+//! `align_translation` the searches also follow the translations their renders suggest
+//! ([`super::align`]).
 
 use glam::Vec3;
 use latentfusion_core::Rigid;
@@ -47,12 +49,15 @@ pub(super) fn multi_start(score: ScoreFn, lattice: Vec<Rigid>, config: &CoarseCo
     let polish = CoarseConfig { num_samples: POLISH_DRAWS * config.num_samples, ..local };
     let best = ranking[0].pose;
     ranking = ranked(ranking, search_from(score, &best, 1.0 / 3.0, &polish, starts.len()), size);
-    if config.align_translation {
-        for _ in 0..SNAP_ROUNDS {
-            let suggested = score_sorted(score, ranking.iter().map(|c| c.pose).collect());
-            let snapped = score_sorted(score, suggested.iter().map(Scored::aligned_pose).collect());
-            ranking = ranked(ranking, snapped.iter().map(|s| s.candidate), size);
-        }
+    if config.align_translation { snap(score, ranking, size) } else { ranking }
+}
+
+/// [`SNAP_ROUNDS`] rounds of scoring the ranked poses at the translations their renders suggest.
+fn snap(score: ScoreFn, mut ranking: Vec<Candidate>, size: usize) -> Vec<Candidate> {
+    for _ in 0..SNAP_ROUNDS {
+        let suggested = score_sorted(score, ranking.iter().map(|c| c.pose).collect());
+        let snapped = score_sorted(score, suggested.iter().map(Scored::aligned_pose).collect());
+        ranking = ranked(ranking, snapped.iter().map(|s| s.candidate), size);
     }
     ranking
 }
