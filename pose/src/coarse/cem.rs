@@ -322,6 +322,31 @@ mod tests {
     }
 
     #[test]
+    fn elites_refit_at_the_suggested_translations() {
+        // No translation noise: only the suggestions (always the target's t) can move t away from t0.
+        let target = Vec3::new(0.2, -0.1, 2.3);
+        let t0 = Vec3::new(0.0, 0.0, 2.0);
+        let loss = |p: &Rigid| (p.translation - target).length();
+        let score = |poses: &[Rigid]| poses.iter().map(|p| (loss(p), target)).collect::<Vec<_>>();
+        let config = CoarseConfig {
+            num_samples: 32,
+            num_iters: 3,
+            num_elites: 8,
+            sample_flipped: false,
+            translation_std: 0.0,
+            ..CoarseConfig::quick()
+        };
+        for num_starts in [0, 2] {
+            let config = CoarseConfig { num_starts, ..config.clone() };
+            let found = search(&score, t0, &config).expect("valid config")[0];
+            assert!(loss(&found.pose) < 1e-3, "{num_starts} starts: {}", found.pose.translation);
+            let unaligned = cross_entropy(|p: &[Rigid]| p.iter().map(loss).collect(), t0, &config).expect("valid");
+            let missed = loss(&unaligned[0].pose);
+            assert!(missed > 0.05, "{num_starts} starts: without suggestions t moves by the fit alone ({missed})");
+        }
+    }
+
+    #[test]
     fn params_round_trip_and_flips_rotate_about_object_axes() {
         let pose = Rigid::from_quat(Quat::from_euler(glam::EulerRot::XYZ, 0.3, -1.2, 2.0), Vec3::new(0.1, -0.2, 2.0));
         let back = from_params(&to_params(&pose));
