@@ -25,8 +25,7 @@ impl AlignTarget {
     /// The query's centroid and depths in `frame`.
     pub fn new(frame: &ScoringFrame) -> AlignTarget {
         let (mask, depth) = (frame.mask_values(), frame.depth_values());
-        let on = |i: usize| mask[i] > 0.5;
-        let depth = (0..mask.len()).map(|i| (on(i) && depth[i] > 0.0).then_some(depth[i])).collect();
+        let depth = (0..mask.len()).map(|i| (mask[i] > ON_MASK && depth[i] > 0.0).then_some(depth[i])).collect();
         AlignTarget { centroid: centroid(frame, mask), depth }
     }
 
@@ -58,16 +57,17 @@ impl AlignTarget {
     }
 }
 
-/// The centroid in full-frame pixels of `weights` over the frame's pixel centres.
-fn centroid(frame: &ScoringFrame, weights: &[f32]) -> Option<Vec2> {
+/// The centroid in full-frame pixels of the frame pixels whose `mask` exceeds [`ON_MASK`] (a hard
+/// silhouette: a network's soft background would pull a weighted centroid to the frame's centre).
+fn centroid(frame: &ScoringFrame, mask: &[f32]) -> Option<Vec2> {
     let step = frame.viewport.width() / frame.size as f32;
-    let (mut sum, mut total) = (Vec2::ZERO, 0.0);
-    for (i, &w) in weights.iter().enumerate() {
+    let (mut sum, mut count) = (Vec2::ZERO, 0usize);
+    for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m > ON_MASK) {
         let (x, y) = ((i % frame.size) as f32 + 0.5, (i / frame.size) as f32 + 0.5);
-        sum += w * Vec2::new(frame.viewport.x0 + x * step, frame.viewport.y0 + y * step);
-        total += w;
+        sum += Vec2::new(frame.viewport.x0 + x * step, frame.viewport.y0 + y * step);
+        count += 1;
     }
-    (total > 0.0).then(|| sum / total)
+    (count > 0).then(|| sum / count as f32)
 }
 
 /// The middle value (the upper one of an even count).

@@ -261,7 +261,7 @@ pub enum ConfigFileError {
         reason: String,
     },
     /// An inconsistent `[model]`.
-    #[error("config {path}: [{source}")]
+    #[error("config {path}: {source}")]
     Model {
         /// The file.
         path: PathBuf,
