@@ -7,6 +7,7 @@
 use glam::{Vec2, Vec3};
 use latentfusion_core::Rigid;
 
+use super::init::lower_median;
 use crate::frame::{FramePrediction, ScoringFrame, values};
 
 /// The mask probability above which a pixel counts as on the render's silhouette.
@@ -50,7 +51,7 @@ impl AlignTarget {
         let (Some(target), Some(render)) = (self.centroid, centroid(frame, m)) else { return t };
         let offsets: Vec<f32> =
             (0..m.len()).filter(|&i| m[i] > ON_MASK).filter_map(|i| self.depth[i].map(|z| z - d[i] / m[i])).collect();
-        let z = t.z + median(offsets).unwrap_or(0.0);
+        let z = t.z + lower_median(offsets).unwrap_or(0.0);
         let k = &frame.intrinsics;
         let aligned = k.unproject(k.project(t) + target - render, z);
         if aligned.is_finite() && aligned.z > 0.0 { aligned } else { t }
@@ -68,15 +69,6 @@ fn centroid(frame: &ScoringFrame, mask: &[f32]) -> Option<Vec2> {
         count += 1;
     }
     (count > 0).then(|| sum / count as f32)
-}
-
-/// The middle value (the upper one of an even count).
-fn median(mut values: Vec<f32>) -> Option<f32> {
-    if values.is_empty() {
-        return None;
-    }
-    let mid = values.len() / 2;
-    Some(*values.select_nth_unstable_by(mid, f32::total_cmp).1)
 }
 
 #[cfg(test)]

@@ -56,7 +56,8 @@ pub fn mad_inliers(values: Vec<f32>) -> Vec<f32> {
     values.into_iter().filter(|v| (v - median).abs() / mad < MAD_THRESHOLD).collect()
 }
 
-fn lower_median(mut values: Vec<f32>) -> Option<f32> {
+/// The lower middle value, like `torch.median` (None when empty).
+pub(super) fn lower_median(mut values: Vec<f32>) -> Option<f32> {
     if values.is_empty() {
         return None;
     }
