@@ -23,9 +23,9 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 const CROP: usize = 48;
 /// Object units the crop spans at any depth (the object's diameter is 1).
 const CROP_SPAN: f32 = 1.4;
-/// The bar: 95% within (5°, 5 cm). This config measured 49/50 (the miss: 6.8°; with a
-/// probability-weighted centroid it was a 5.3° one that scored lower than the true pose). Without `align_translation` it was 34/50 (z errors over 5 cm, 90° / 180° turns of
-/// the chairs, 5-12° near misses), with it but 6 starts 46/50, with 10 starts but 6 iterations 46/50.
+/// The bar: 95% within (5°, 5 cm). This config measured 49/50 (the miss: 6.8°). Without
+/// `align_translation` (6 starts) it was 34/50: z errors over 5 cm, 90° / 180° turns of the chairs and
+/// 5-12° near misses.
 const MIN_RATE: f32 = 0.95;
 
 /// The original camera at half resolution (320 × 240).
