@@ -117,17 +117,24 @@ def pixel_norm(x):
 
 class Block(nn.Module):
     """blocks/block.rs: (conv3 -> LReLU -> PixelNorm) x 2, then the resampling (ops/resample.rs: a 0.5x
-    bilinear/trilinear resize with align_corners=False is a 2^rank average pool)."""
+    bilinear/trilinear resize with align_corners=False is a 2^rank average pool). `style` is
+    (block_convs, pixel_norm) of the model config: one stage and/or no PixelNorm."""
 
-    def __init__(self, rank, c_in, c_out, resample):
+    def __init__(self, rank, c_in, c_out, resample, style):
         super().__init__()
+        convs, self.norm = style
         self.conv1 = EqualizedConv(rank, c_in, c_out, 3)
-        self.conv2 = EqualizedConv(rank, c_out, c_out, 3)
+        self.conv2 = EqualizedConv(rank, c_out, c_out, 3) if convs > 1 else None
         self.rank, self.resample = rank, resample
 
+    def stage(self, conv, x):
+        x = F.leaky_relu(conv(x), LRELU_SLOPE)
+        return pixel_norm(x) if self.norm else x
+
     def forward(self, x):
-        x = pixel_norm(F.leaky_relu(self.conv1(x), LRELU_SLOPE))
-        x = pixel_norm(F.leaky_relu(self.conv2(x), LRELU_SLOPE))
+        x = self.stage(self.conv1, x)
+        if self.conv2 is not None:
+            x = self.stage(self.conv2, x)
         if self.resample == "D":
             return (F.avg_pool2d if self.rank == 2 else F.avg_pool3d)(x, 2)
         if self.resample == "U":
@@ -139,9 +146,9 @@ class Block(nn.Module):
 class BlockStack3d(nn.Module):
     """blocks/block.rs: BlockStack3d (g_cam, h_obj, h_cam and g_obj's blocks)."""
 
-    def __init__(self, stack):
+    def __init__(self, stack, style):
         super().__init__()
-        self.blocks = nn.ModuleList(Block(3, i, o, r) for i, o, r in stack[1])
+        self.blocks = nn.ModuleList(Block(3, i, o, r, style) for i, o, r in stack[1])
 
     def forward(self, x):
         for block in self.blocks:
@@ -153,14 +160,14 @@ class UNet2d(nn.Module):
     """blocks/unet.rs: optional 1x1 input conv + LReLU, down blocks, up blocks (up block i in
     1..max(min(#down, #up), 1) concatenates the i-th newest down output), optional 1x1 output conv."""
 
-    def __init__(self, spec, channels_in=None, channels_out=None):
+    def __init__(self, spec, style, channels_in=None, channels_out=None):
         super().__init__()
         down, up = spec
         self.skip_end = max(min(len(down[1]), len(up[1])), 1)
         self.input_block = EqualizedConv(2, channels_in, down[0], 1) if channels_in else None
-        self.down_blocks = nn.ModuleList(Block(2, i, o, r) for i, o, r in down[1])
+        self.down_blocks = nn.ModuleList(Block(2, i, o, r, style) for i, o, r in down[1])
         self.up_blocks = nn.ModuleList(
-            Block(2, i + (i if 1 <= k < self.skip_end else 0), o, r) for k, (i, o, r) in enumerate(up[1]))
+            Block(2, i + (i if 1 <= k < self.skip_end else 0), o, r, style) for k, (i, o, r) in enumerate(up[1]))
         self.output_block = EqualizedConv(2, stack_out(up), channels_out, 1) if channels_out else None
 
     def forward(self, x):
@@ -183,9 +190,9 @@ class UNet2d(nn.Module):
 class PixelEncoder(nn.Module):
     """modeling/pixel_encoder.rs: g_pix on [RGB, (depth), mask]."""
 
-    def __init__(self, spec, input_depth):
+    def __init__(self, spec, input_depth, style):
         super().__init__()
-        self.unet = UNet2d(spec, channels_in=4 + int(input_depth))
+        self.unet = UNet2d(spec, style, channels_in=4 + int(input_depth))
 
     def forward(self, color, mask, depth):
         return self.unet(torch.cat([color, mask] if depth is None else [color, depth, mask], 1))
@@ -207,9 +214,9 @@ class Unproject(nn.Module):
 class ObjectEncoder(nn.Module):
     """modeling/object_encoder.rs: g_obj blocks + 1x1x1 conv."""
 
-    def __init__(self, stack):
+    def __init__(self, stack, style):
         super().__init__()
-        self.blocks = BlockStack3d(stack)
+        self.blocks = BlockStack3d(stack, style)
         self.output_block = EqualizedConv(3, stack_out(stack), stack_out(stack), 1)
 
     def forward(self, x):
@@ -338,15 +345,16 @@ class LatentFusion(nn.Module):
         hpix = parse_unet(config["pixel_decoder"], "pixel_decoder")
         feature_side = side_after(pix[1], side_after(pix[0], config["image_size"]))
         projected_side = side_after(hcam, side_after(hobj, side_after(obj, config["voxels"])))
-        self.pixel_encoder = PixelEncoder(pix, config["input_depth"])
+        style = (config.get("block_convs", 2), config.get("pixel_norm", True))
+        self.pixel_encoder = PixelEncoder(pix, config["input_depth"], style)
         self.unproject = Unproject(stack_out(pix[1]), cam[0], feature_side)
-        self.camera_encoder = BlockStack3d(cam)
-        self.object_encoder = ObjectEncoder(obj)
+        self.camera_encoder = BlockStack3d(cam, style)
+        self.object_encoder = ObjectEncoder(obj, style)
         self.fusion = Fusion(latent, config["fusion"])
-        self.object_decoder = BlockStack3d(hobj)
-        self.camera_decoder = BlockStack3d(hcam)
+        self.object_decoder = BlockStack3d(hobj, style)
+        self.camera_decoder = BlockStack3d(hcam, style)
         self.project = Project(stack_out(hcam), projected_side, hpix[0][0])
-        self.pixel_decoder = UNet2d(hpix)
+        self.pixel_decoder = UNet2d(hpix, style)
         self.heads = Heads(stack_out(hpix[1]))
         self.voxels = config["voxels"]
 

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use latentfusion_core::viewport::{default_camera_dist, optimal_camera_dist};
 
-use crate::blocks::{SpecError, StackSpec, UNetSpec};
+use crate::blocks::{BlockStyle, SpecError, StackSpec, UNetSpec};
 use crate::fusion::FusionKind;
 
 /// Focal length (px) of the original's training intrinsics (`consts.INTRINSIC` fy), used by
@@ -44,6 +44,20 @@ pub struct LatentFusionConfig {
     pub pixel_decoder: String,
     /// Object distance d′ that the zoom crop emulates (notes §0 "Zoom"), in normalised units.
     pub camera_dist: f64,
+    /// Convolution stages per block of every sub-network: 2 as the original, or 1.
+    #[serde(default = "original_block_convs")]
+    pub block_convs: usize,
+    /// PixelNorm in every block, as the original.
+    #[serde(default = "original_pixel_norm")]
+    pub pixel_norm: bool,
+}
+
+fn original_block_convs() -> usize {
+    BlockStyle::ORIGINAL.convs
+}
+
+fn original_pixel_norm() -> bool {
+    BlockStyle::ORIGINAL.pixel_norm
 }
 
 /// An inconsistent model configuration, naming the `[model]` field.
@@ -88,6 +102,9 @@ pub enum ConfigError {
         /// The side before the failing halving.
         side: usize,
     },
+    /// `block_convs` is neither 1 nor 2.
+    #[error("model.block_convs must be 1 or 2, got {0}")]
+    BlockConvs(usize),
     /// `camera_dist` is not a positive finite number.
     #[error("model.camera_dist must be positive and finite, got {0}")]
     CameraDist(f64),
@@ -141,13 +158,16 @@ impl LatentFusionConfig {
             camera_decoder: "8,8".into(),
             pixel_decoder: "16,D,16,D,16:16,U,16,U,8,U,8,U,8".into(),
             camera_dist: f64::from(default_camera_dist(32)),
+            block_convs: 2,
+            pixel_norm: true,
         }
     }
 
-    /// A CPU training config: 64² images, 16³ voxels, depth input, mean fusion, about 1.1M parameters,
-    /// most of them in the 2-D U-Nets at low resolution; the 3-D parts stay 8–16 channels wide
-    /// because 3-D convs at 16³ dominate the CPU step time. Mean fusion, not the ConvGRU: at this
-    /// scale the GRU learned the mask more slowly (mask BCE 0.28 against 0.23 at step 200).
+    /// A CPU training config: 64² images, 16³ voxels, depth input, mean fusion, one conv stage per
+    /// block (same loss per step as two, half the step time), about 0.6M parameters, most of them in
+    /// the 2-D U-Nets at low resolution; the 3-D parts stay 8–16 channels wide. Mean fusion, not the
+    /// ConvGRU: at this scale the GRU learned the mask more slowly (mask BCE 0.28 against 0.23 at
+    /// step 200).
     pub fn cpu_small() -> Self {
         LatentFusionConfig {
             image_size: 64,
@@ -161,6 +181,8 @@ impl LatentFusionConfig {
             camera_decoder: "16,16".into(),
             pixel_decoder: "64,D,96,D,96:96,U,96,U,48,U,32,U,16".into(),
             camera_dist: f64::from(default_camera_dist(64)),
+            block_convs: 1,
+            pixel_norm: true,
         }
     }
 
@@ -180,6 +202,8 @@ impl LatentFusionConfig {
             camera_decoder: "256,256,256".into(),
             pixel_decoder: "256,D,512,D,512,D,512:512,U,512,U,512,U,256,U,128,U,64,U,32".into(),
             camera_dist: optimal_camera_dist(TRAIN_FOCAL_PX, 128, OBJECT_RADIUS, 1.0),
+            block_convs: 2,
+            pixel_norm: true,
         }
     }
 
@@ -198,6 +222,8 @@ impl LatentFusionConfig {
             camera_decoder: "256,256".into(),
             pixel_decoder: "256,D,512,D,512:512,U,512,U,512,U,256,U,196,U,128,U,64".into(),
             camera_dist: f64::from(default_camera_dist(256)),
+            block_convs: 2,
+            pixel_norm: true,
         }
     }
 
@@ -206,6 +232,12 @@ impl LatentFusionConfig {
         if !(self.camera_dist.is_finite() && self.camera_dist > 0.0) {
             return Err(ConfigError::CameraDist(self.camera_dist));
         }
+        if !(1..=2).contains(&self.block_convs) {
+            return Err(ConfigError::BlockConvs(self.block_convs));
+        }
+        let style = BlockStyle { convs: self.block_convs, pixel_norm: self.pixel_norm };
+        let unet = |field, text: &str| unet(field, text).map(|spec| spec.with_style(style));
+        let stack = |field, text: &str| stack(field, text).map(|spec| spec.with_style(style));
         let pixel_encoder = unet("pixel_encoder", &self.pixel_encoder)?;
         let camera_encoder = stack("camera_encoder", &self.camera_encoder)?;
         let object_encoder = stack("object_encoder", &self.object_encoder)?;
@@ -315,5 +347,29 @@ mod tests {
         config.pixel_decoder = "16,D,16,X".into();
         let err = config.parts().expect_err("bad token");
         assert!(err.to_string().starts_with("model.pixel_decoder:"), "{err}");
+        let mut config = LatentFusionConfig::smoke();
+        config.block_convs = 3;
+        assert_eq!(config.parts(), Err(ConfigError::BlockConvs(3)));
+    }
+
+    #[test]
+    fn block_style_defaults_to_the_original_and_reaches_every_part() {
+        let mut text = toml::to_string(&LatentFusionConfig::smoke()).expect("serialises");
+        text = text
+            .lines()
+            .filter(|l| !l.starts_with("block_convs") && !l.starts_with("pixel_norm"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let config: LatentFusionConfig = toml::from_str(&text).expect("parses without the block keys");
+        assert_eq!((config.block_convs, config.pixel_norm), (2, true));
+        let light = LatentFusionConfig { block_convs: 1, pixel_norm: false, ..config };
+        let parts = light.parts().expect("consistent");
+        let style = BlockStyle { convs: 1, pixel_norm: false };
+        for stack in [&parts.pixel_encoder.down, &parts.pixel_encoder.up, &parts.camera_encoder, &parts.object_encoder]
+            .into_iter()
+            .chain([&parts.object_decoder, &parts.camera_decoder, &parts.pixel_decoder.down, &parts.pixel_decoder.up])
+        {
+            assert_eq!(stack.style, style);
+        }
     }
 }

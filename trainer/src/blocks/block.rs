@@ -1,6 +1,7 @@
 //! The convolution block of every LatentFusion sub-network (notes §1.1 "Block"; original
 //! `latentfusion/modules/blocks.py: Block`, `create_blocks`): conv3 → LReLU(0.2) → PixelNorm →
 //! conv3 → LReLU(0.2) → PixelNorm → optional ×2 / ×0.5 resampling, and a plain stack of 3-D blocks.
+//! A [`BlockStyle`] can drop the second stage and/or the PixelNorms (not in the original).
 
 use burn::config::Config;
 use burn::module::Module;
@@ -9,7 +10,7 @@ use burn::tensor::{Device, Tensor};
 
 use super::equalized::{EqualizedConv2d, EqualizedConv2dConfig, EqualizedConv3d, EqualizedConv3dConfig};
 use super::pixel_norm::pixel_norm;
-use super::spec::{Resample, StackSpec};
+use super::spec::{BlockStyle, Resample, StackSpec};
 use crate::ops::{downsample2x_2d, downsample2x_3d, upsample2x_2d, upsample2x_3d};
 
 /// Negative slope of every LeakyReLU in the network (original `relu_slope=0.2`).
@@ -32,6 +33,9 @@ macro_rules! block {
             /// Resampling after the convolutions.
             #[config(default = "Resample::Keep")]
             pub resample: Resample,
+            /// One or two stages, with or without PixelNorm.
+            #[config(default = "BlockStyle::ORIGINAL")]
+            pub style: BlockStyle,
         }
 
         $(#[$doc])*
@@ -39,11 +43,14 @@ macro_rules! block {
         pub struct $name {
             /// First 3×… convolution, `channels_in → channels_out`.
             pub conv1: $conv,
-            /// Second 3×… convolution, `channels_out → channels_out`.
-            pub conv2: $conv,
+            /// Second 3×… convolution, `channels_out → channels_out` (absent in a one-stage block).
+            pub conv2: Option<$conv>,
             /// Resampling after the convolutions.
             #[module(skip)]
             pub resample: Resample,
+            /// Whether every stage ends in PixelNorm.
+            #[module(skip)]
+            pub pixel_norm: bool,
         }
 
         impl $config {
@@ -51,21 +58,30 @@ macro_rules! block {
             pub fn init(&self, device: &Device) -> $name {
                 $name {
                     conv1: $conv_config::new(self.channels_in, self.channels_out, BLOCK_KERNEL).init(device),
-                    conv2: $conv_config::new(self.channels_out, self.channels_out, BLOCK_KERNEL).init(device),
+                    conv2: (self.style.convs > 1)
+                        .then(|| $conv_config::new(self.channels_out, self.channels_out, BLOCK_KERNEL).init(device)),
                     resample: self.resample,
+                    pixel_norm: self.style.pixel_norm,
                 }
             }
         }
 
         impl $name {
-            /// Two conv → LReLU → PixelNorm stages, then the resampling.
+            /// One or two conv → LReLU (→ PixelNorm) stages, then the resampling.
             ///
             /// # Shapes
             /// - `x`: `[N, channels_in, …spatial]`
             /// - output: `[N, channels_out, …spatial']` with spatial' = spatial, ×2 or ×0.5
             pub fn forward(&self, x: Tensor<$rank>) -> Tensor<$rank> {
-                let x = pixel_norm(leaky_relu(self.conv1.forward(x), LRELU_SLOPE));
-                let x = pixel_norm(leaky_relu(self.conv2.forward(x), LRELU_SLOPE));
+                let stage = |conv: &$conv, x| {
+                    let x = leaky_relu(conv.forward(x), LRELU_SLOPE);
+                    if self.pixel_norm { pixel_norm(x) } else { x }
+                };
+                let x = stage(&self.conv1, x);
+                let x = match &self.conv2 {
+                    Some(conv2) => stage(conv2, x),
+                    None => x,
+                };
                 match self.resample {
                     Resample::Keep => x,
                     Resample::Down => $down(x),
@@ -103,11 +119,12 @@ pub struct BlockStack3d {
 impl BlockStack3dConfig {
     /// Builds the [`BlockStack3d`].
     pub fn init(&self, device: &Device) -> BlockStack3d {
-        let blocks = self
-            .spec
-            .blocks
-            .iter()
-            .map(|b| Block3dConfig::new(b.channels_in, b.channels_out).with_resample(b.resample).init(device));
+        let blocks = self.spec.blocks.iter().map(|b| {
+            Block3dConfig::new(b.channels_in, b.channels_out)
+                .with_resample(b.resample)
+                .with_style(self.spec.style)
+                .init(device)
+        });
         BlockStack3d { blocks: blocks.collect() }
     }
 }
@@ -150,9 +167,26 @@ mod tests {
     }
 
     #[test]
+    fn one_stage_block_without_pixel_norm_is_conv_then_lrelu() {
+        let device = Device::flex();
+        device.seed(4);
+        let style = BlockStyle { convs: 1, pixel_norm: false };
+        let block = Block2dConfig::new(3, 4).with_style(style).init(&device);
+        assert!(block.conv2.is_none());
+        let x = Tensor::<4>::random([1, 3, 6, 6], Distribution::Normal(0.0, 1.0), &device);
+        let expected = leaky_relu(block.conv1.forward(x.clone()), LRELU_SLOPE);
+        block.forward(x).into_data().assert_eq(&expected.into_data(), true);
+        let original = Block2dConfig::new(3, 4).init(&device);
+        assert!(original.conv2.is_some() && original.pixel_norm);
+    }
+
+    #[test]
     fn block_stack3d_follows_its_spec() {
         let device = Device::flex();
         let spec = StackSpec::parse("2,D,4,U,3").expect("valid");
+        let light =
+            BlockStack3dConfig::new(spec.clone().with_style(BlockStyle { convs: 1, pixel_norm: false })).init(&device);
+        assert!(light.blocks.iter().all(|b| b.conv2.is_none() && !b.pixel_norm));
         let stack = BlockStack3dConfig::new(spec).init(&device);
         assert_eq!(stack.blocks.len(), 2);
         let y = stack.forward(Tensor::zeros([1, 2, 4, 4, 4], &device));

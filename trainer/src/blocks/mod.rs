@@ -11,5 +11,5 @@ mod unet;
 pub use block::{Block2d, Block2dConfig, Block3d, Block3dConfig, BlockStack3d, BlockStack3dConfig, LRELU_SLOPE};
 pub use equalized::{EqualizedConv2d, EqualizedConv2dConfig, EqualizedConv3d, EqualizedConv3dConfig};
 pub use pixel_norm::{PIXEL_NORM_EPS, pixel_norm};
-pub use spec::{BlockSpec, Resample, SpecError, StackSpec, UNetSpec};
+pub use spec::{BlockSpec, BlockStyle, Resample, SpecError, StackSpec, UNetSpec};
 pub use unet::{UNet2d, UNet2dConfig};

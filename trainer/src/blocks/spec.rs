@@ -52,6 +52,27 @@ pub struct BlockSpec {
     pub resample: Resample,
 }
 
+/// How the blocks of a stack are built: the original's two conv → LReLU → PixelNorm stages, or a
+/// lighter block (one stage, no PixelNorm) that costs half the step and learns faster at CPU scale.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BlockStyle {
+    /// Convolution stages per block: 2 (the original) or 1.
+    pub convs: usize,
+    /// PixelNorm after every stage's LReLU (the original: yes).
+    pub pixel_norm: bool,
+}
+
+impl BlockStyle {
+    /// The original's block (`latentfusion/modules/blocks.py: Block`).
+    pub const ORIGINAL: BlockStyle = BlockStyle { convs: 2, pixel_norm: true };
+}
+
+impl Default for BlockStyle {
+    fn default() -> Self {
+        Self::ORIGINAL
+    }
+}
+
 /// A plain block stack: an input width and the blocks that follow it (empty for `"256"`).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StackSpec {
@@ -59,6 +80,9 @@ pub struct StackSpec {
     pub channels: usize,
     /// The blocks, in order.
     pub blocks: Vec<BlockSpec>,
+    /// How every block is built (the string does not say: [`BlockStyle::ORIGINAL`] when parsed).
+    #[serde(default)]
+    pub style: BlockStyle,
 }
 
 /// A U-Net: the down stack, then the up stack (skips: [`UNetSpec::skip_blocks`]).
@@ -152,13 +176,18 @@ impl StackSpec {
         }
         match resample {
             Some(_) => Err(SpecError::DanglingResample { index: config.split(',').count() - 1 }),
-            None => Ok(StackSpec { channels, blocks }),
+            None => Ok(StackSpec { channels, blocks, style: BlockStyle::ORIGINAL }),
         }
     }
 
     /// A stack without blocks (the original's `"none"`) of the given width.
     pub fn empty(channels: usize) -> Self {
-        StackSpec { channels, blocks: Vec::new() }
+        StackSpec { channels, blocks: Vec::new(), style: BlockStyle::ORIGINAL }
+    }
+
+    /// The same stack with blocks of `style`.
+    pub fn with_style(self, style: BlockStyle) -> Self {
+        StackSpec { style, ..self }
     }
 
     /// Output width.
@@ -197,6 +226,11 @@ impl UNetSpec {
         }
         spec.check_skips()?;
         Ok(spec)
+    }
+
+    /// The same U-Net with blocks of `style` in both halves.
+    pub fn with_style(self, style: BlockStyle) -> Self {
+        UNetSpec { down: self.down.with_style(style), up: self.up.with_style(style) }
     }
 
     /// Up blocks that concatenate a skip: indices `1 .. min(#down, #up)`. Up block `i` takes the output

@@ -11,7 +11,7 @@ use burn::tensor::{Device, Tensor};
 
 use super::block::{Block2d, Block2dConfig, LRELU_SLOPE};
 use super::equalized::{EqualizedConv2d, EqualizedConv2dConfig};
-use super::spec::{BlockSpec, UNetSpec};
+use super::spec::{BlockSpec, BlockStyle, UNetSpec};
 
 /// Configuration of [`UNet2d`].
 #[derive(Config, Debug)]
@@ -49,11 +49,11 @@ impl UNet2dConfig {
         let conv1x1 = |c_in, c_out| EqualizedConv2dConfig::new(c_in, c_out, 1).init(device);
         let up_blocks = spec.up.blocks.iter().enumerate().map(|(i, b)| {
             let skip = if skips.contains(&i) { b.channels_in } else { 0 };
-            block(b, skip, device)
+            block(b, skip, spec.up.style, device)
         });
         UNet2d {
             input_block: self.channels_in.map(|c| conv1x1(c, spec.channels_in())),
-            down_blocks: spec.down.blocks.iter().map(|b| block(b, 0, device)).collect(),
+            down_blocks: spec.down.blocks.iter().map(|b| block(b, 0, spec.down.style, device)).collect(),
             up_blocks: up_blocks.collect(),
             output_block: self.channels_out.map(|c| conv1x1(spec.channels_out(), c)),
             skip_end: skips.end,
@@ -61,9 +61,12 @@ impl UNet2dConfig {
     }
 }
 
-/// The block of `spec`, with `skip` extra input channels.
-fn block(spec: &BlockSpec, skip: usize, device: &Device) -> Block2d {
-    Block2dConfig::new(spec.channels_in + skip, spec.channels_out).with_resample(spec.resample).init(device)
+/// The block of `spec` in `style`, with `skip` extra input channels.
+fn block(spec: &BlockSpec, skip: usize, style: BlockStyle, device: &Device) -> Block2d {
+    Block2dConfig::new(spec.channels_in + skip, spec.channels_out)
+        .with_resample(spec.resample)
+        .with_style(style)
+        .init(device)
 }
 
 impl UNet2d {
@@ -125,6 +128,12 @@ mod tests {
         // Two conv weights + two biases per block, no skips (only one down block).
         let expected: usize = [(4, 4), (4, 3), (3, 2)].iter().map(|&(i, o)| i * o * 9 + o + o * o * 9 + o).sum();
         assert_eq!(unet.num_params(), expected);
+        // One-stage blocks in both halves: one conv weight + bias per block.
+        let style = BlockStyle { convs: 1, pixel_norm: true };
+        let light =
+            UNet2dConfig::new(UNetSpec::parse("4,D,4:4,U,3,U,2").expect("valid").with_style(style)).init(&device);
+        let expected: usize = [(4, 4), (4, 3), (3, 2)].iter().map(|&(i, o)| i * o * 9 + o).sum();
+        assert_eq!(light.num_params(), expected);
         let x = Tensor::<4>::zeros([1, 4, 8, 8], &device);
         assert_eq!(unet.forward(x).dims(), [1, 2, 16, 16]);
     }
