@@ -164,7 +164,7 @@ impl LatentFusionConfig {
     }
 
     /// A CPU training config: 64² images, 16³ voxels, depth input, mean fusion, one conv stage per
-    /// block (same loss per step as two, half the step time), about 0.6M parameters, most of them in
+    /// block (about the loss per step of two, half the step time), 555k parameters, most of them in
     /// the 2-D U-Nets at low resolution; the 3-D parts stay 8–16 channels wide. Mean fusion, not the
     /// ConvGRU: at this scale the GRU learned the mask more slowly (mask BCE 0.28 against 0.23 at
     /// step 200).
