@@ -52,8 +52,8 @@ pub struct BlockSpec {
     pub resample: Resample,
 }
 
-/// How the blocks of a stack are built: the original's two conv → LReLU → PixelNorm stages, or a
-/// lighter block (one stage, no PixelNorm) that costs half the step and learns faster at CPU scale.
+/// How the blocks of a stack are built: the original's two conv → LReLU → PixelNorm stages, or one
+/// stage (about half the step time) and/or no PixelNorm (not in the original).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct BlockStyle {
     /// Convolution stages per block: 2 (the original) or 1.
