@@ -10,6 +10,7 @@
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod config_file;
 pub mod fsutil;
 pub mod rotation;
 pub mod seed;

@@ -4,27 +4,15 @@
 use std::path::{Path, PathBuf};
 
 use latentfusion_core::Intrinsics;
+use latentfusion_core::config_file::{ConfigFile, ConfigReadError};
 use serde::{Deserialize, Serialize};
 
 /// Config errors; every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("config {path}: {source}")]
-    Io {
-        /// Config file.
-        path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
-    },
-    /// TOML syntax error, unknown key or wrong type (the message names the key and line).
-    #[error("config {path}: {source}")]
-    Parse {
-        /// Config file.
-        path: PathBuf,
-        /// Parser error.
-        source: toml::de::Error,
-    },
+    /// The file could not be read or parsed (a TOML error names the key and line).
+    #[error(transparent)]
+    Read(#[from] ConfigReadError),
     /// A value is out of range.
     #[error("config {path}: [generate] {field}: {reason}")]
     Invalid {
@@ -195,32 +183,19 @@ impl Default for GenerateConfig {
     }
 }
 
-/// A scale's config file: `[generate]` is read here; `[model]`, `[train]` and `[pose]` belong to the
-/// trainer and pose stages, which validate them. Any other top-level key is an error.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ConfigFile {
-    #[serde(default)]
-    generate: GenerateConfig,
-    #[serde(default, rename = "model")]
-    _model: Option<toml::Table>,
-    #[serde(default, rename = "train")]
-    _train: Option<toml::Table>,
-    #[serde(default, rename = "pose")]
-    _pose: Option<toml::Table>,
-}
-
 impl GenerateConfig {
     /// Reads the `[generate]` section of a config file and validates it.
     pub fn load(path: &Path) -> Result<GenerateConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.into(), source })?;
-        Self::parse(&text, path)
+        Self::checked(ConfigFile::read(path)?, path)
     }
 
     /// Parses config text; `path` names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<GenerateConfig, ConfigError> {
-        let file: ConfigFile =
-            toml::from_str(text).map_err(|source| ConfigError::Parse { path: path.into(), source })?;
+        Self::checked(ConfigFile::parse(text, path)?, path)
+    }
+
+    /// The validated `[generate]` section of a read file.
+    fn checked(file: ConfigFile<GenerateConfig>, path: &Path) -> Result<GenerateConfig, ConfigError> {
         file.generate.validate(path)?;
         Ok(file.generate)
     }

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use latentfusion_core::config_file::{ConfigFile, ConfigReadError, Unread};
 use serde::{Deserialize, Serialize};
 
 use crate::coarse::CoarseConfig;
@@ -31,22 +32,9 @@ impl Default for PoseConfig {
 /// A `[pose]` section that cannot be used, naming the file and the key.
 #[derive(Debug, thiserror::Error)]
 pub enum PoseConfigError {
-    /// The file could not be read.
-    #[error("config {path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// TOML syntax, an unknown key or a wrong type (the message names the key and line).
-    #[error("config {path}: {source}")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// The parser error.
-        source: toml::de::Error,
-    },
+    /// The file could not be read or parsed (a TOML error names the key and line).
+    #[error(transparent)]
+    Read(#[from] ConfigReadError),
     /// A value out of range.
     #[error("config {path}: [pose] {reason}")]
     Invalid {
@@ -57,31 +45,22 @@ pub enum PoseConfigError {
     },
 }
 
-/// The file layout: other stages' sections are accepted unread.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ConfigFile {
-    #[serde(default)]
-    pose: PoseConfig,
-    #[serde(default, rename = "generate")]
-    _generate: Option<toml::Table>,
-    #[serde(default, rename = "model")]
-    _model: Option<toml::Table>,
-    #[serde(default, rename = "train")]
-    _train: Option<toml::Table>,
-}
-
 impl PoseConfig {
     /// Reads the `[pose]` section of a config file (defaults where it is absent) and validates it.
     pub fn load(path: &Path) -> Result<PoseConfig, PoseConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PoseConfigError::Io { path: path.into(), source })?;
-        Self::parse(&text, path)
+        Self::checked(ConfigFile::read(path)?, path)
     }
 
     /// Parses config text; `path` names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<PoseConfig, PoseConfigError> {
-        let file: ConfigFile =
-            toml::from_str(text).map_err(|source| PoseConfigError::Parse { path: path.into(), source })?;
+        Self::checked(ConfigFile::parse(text, path)?, path)
+    }
+
+    /// The validated `[pose]` section of a read file.
+    fn checked(
+        file: ConfigFile<Unread, Unread, Unread, PoseConfig>,
+        path: &Path,
+    ) -> Result<PoseConfig, PoseConfigError> {
         file.pose.validate().map_err(|reason| PoseConfigError::Invalid { path: path.into(), reason })?;
         Ok(file.pose)
     }

@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use latentfusion_core::config_file::{ConfigFile, ConfigReadError, Unread};
 use serde::{Deserialize, Serialize};
 
 use crate::config::LatentFusionConfig;
@@ -234,21 +235,14 @@ pub struct RunConfig {
 /// A config file that cannot be used, naming the file and the key.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigFileError {
-    /// The file could not be read.
-    #[error("config {path}: {source}")]
-    Io {
+    /// The file could not be read or parsed (a TOML error names the key and line).
+    #[error(transparent)]
+    Read(#[from] ConfigReadError),
+    /// The file has no `[model]` section.
+    #[error("config {path}: no [model] section (the network's shape)")]
+    NoModel {
         /// The file.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// TOML syntax, an unknown section or key, or a wrong type (the message names key and line).
-    #[error("config {path}: {source}")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// The parser error.
-        source: toml::de::Error,
     },
     /// A `[train]` value out of range.
     #[error("config {path}: [train] {key}: {reason}")]
@@ -270,31 +264,24 @@ pub enum ConfigFileError {
     },
 }
 
-/// The file layout: other stages' sections are accepted unread.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ConfigFile {
-    model: LatentFusionConfig,
-    #[serde(default)]
-    train: TrainConfig,
-    #[serde(default, rename = "generate")]
-    _generate: Option<toml::Table>,
-    #[serde(default, rename = "pose")]
-    _pose: Option<toml::Table>,
-}
-
 impl RunConfig {
     /// Reads `[model]` and `[train]` of a config file and validates them.
     pub fn load(path: &Path) -> Result<RunConfig, ConfigFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io { path: path.into(), source })?;
-        Self::parse(&text, path)
+        Self::checked(ConfigFile::read(path)?, path)
     }
 
     /// Parses config text; `path` names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<RunConfig, ConfigFileError> {
-        let file: ConfigFile =
-            toml::from_str(text).map_err(|source| ConfigFileError::Parse { path: path.into(), source })?;
-        let config = RunConfig { model: file.model, train: file.train };
+        Self::checked(ConfigFile::parse(text, path)?, path)
+    }
+
+    /// The validated `[model]` and `[train]` sections of a read file.
+    fn checked(
+        file: ConfigFile<Unread, Option<LatentFusionConfig>, TrainConfig>,
+        path: &Path,
+    ) -> Result<RunConfig, ConfigFileError> {
+        let model = file.model.ok_or_else(|| ConfigFileError::NoModel { path: path.into() })?;
+        let config = RunConfig { model, train: file.train };
         config.validate(path)?;
         Ok(config)
     }
@@ -337,6 +324,8 @@ mod tests {
         assert!(split.contains("batch_objects"), "{split}");
         let model = err(&smoke_text("").replace("voxels = 8", "voxels = 4"));
         assert!(model.contains("model.camera_encoder"), "{model}");
+        let no_model = err("[train]\nsteps = 1\n");
+        assert!(no_model.contains("cfg/a.toml") && no_model.contains("no [model] section"), "{no_model}");
     }
 
     #[test]
