@@ -31,30 +31,44 @@ pub struct EvalObject<'a> {
     pub symmetries: &'a [SymmetryTransform],
 }
 
-/// All errors of one frame (metres, pixels, degrees).
+/// All errors of one frame (metres, pixels, degrees). A miss's errors are infinite; JSON has no
+/// infinity, so frames.json writes them as `null`, which reads back as +∞.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FrameErrors {
     /// The object.
     pub obj_id: String,
     /// ADD, m.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub add_m: f64,
     /// ADD-S (closest point), m.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub adds_m: f64,
     /// LatentFusion's z-flip ADD (min over the GT and the GT turned 180° about object z), m.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub add_zflip_m: f64,
     /// Proj.2D, px.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub proj2d_px: f64,
     /// Rotation error, degrees.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub rot_deg: f64,
     /// Translation error, m.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub trans_m: f64,
     /// MSSD, m.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub mssd_m: f64,
     /// MSPD, px, scaled to a 640 px wide image.
+    #[serde(deserialize_with = "null_is_infinite")]
     pub mspd_px: f64,
     /// Object diameter, m.
     pub diameter_m: f64,
+}
+
+/// An error that is `null` in JSON (written for ±∞ and NaN) is infinite: the frame missed.
+fn null_is_infinite<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Option::<f64>::deserialize(deserializer).map(|value| value.unwrap_or(f64::INFINITY))
 }
 
 impl FrameErrors {
@@ -248,6 +262,18 @@ mod tests {
     use super::super::symmetry::symmetry_transforms;
     use super::*;
     use glam::{Mat3, Vec3};
+
+    #[test]
+    fn a_miss_round_trips_through_json_as_infinite_errors() {
+        let (points, symmetries) = ([DVec3::ZERO, DVec3::X], symmetry_transforms(&[], &[]));
+        let object = EvalObject { obj_id: "obj_01", points: &points, diameter_m: 1.0, symmetries: &symmetries };
+        let miss = FrameErrors::miss(&object);
+        let text = serde_json::to_string(&miss).expect("serialises");
+        assert!(text.contains("\"add_m\":null"), "{text}");
+        assert_eq!(serde_json::from_str::<FrameErrors>(&text).expect("reads back"), miss);
+        let hit = frame("obj_01", 0.01, 2.0, 3.0, 0.02);
+        assert_eq!(serde_json::from_str::<FrameErrors>(&serde_json::to_string(&hit).unwrap()).unwrap(), hit);
+    }
 
     /// A frame with every error given by hand.
     fn frame(obj_id: &str, add_m: f64, proj2d_px: f64, rot_deg: f64, trans_m: f64) -> FrameErrors {
