@@ -50,6 +50,10 @@ pub struct LatentFusionConfig {
     /// PixelNorm in every block, as the original.
     #[serde(default = "original_pixel_norm")]
     pub pixel_norm: bool,
+    /// Depth samples of the rendering frustum that T_o→c fills and p↓ flattens; absent: h_obj's output
+    /// side, as the original (a cube). Fewer depths with an upsampling h_obj give a finer image plane.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub render_depth: Option<usize>,
 }
 
 fn original_block_convs() -> usize {
@@ -131,8 +135,12 @@ pub struct ModelParts {
     pub latent_side: usize,
     /// Side of the rendering frustum volume (after h_obj; h_cam keeps or resamples it).
     pub render_side: usize,
-    /// Side of h_cam's output = depth slices D flattened by p↓.
+    /// Depth samples of the rendering frustum (`render_depth`, else `render_side`).
+    pub render_depth: usize,
+    /// Side of h_cam's output (its image plane).
     pub projected_side: usize,
+    /// Depth slices of h_cam's output, which p↓ flattens.
+    pub projected_depth: usize,
 }
 
 impl Default for LatentFusionConfig {
@@ -160,6 +168,7 @@ impl LatentFusionConfig {
             camera_dist: f64::from(default_camera_dist(32)),
             block_convs: 2,
             pixel_norm: true,
+            render_depth: None,
         }
     }
 
@@ -183,6 +192,7 @@ impl LatentFusionConfig {
             camera_dist: f64::from(default_camera_dist(64)),
             block_convs: 1,
             pixel_norm: true,
+            render_depth: None,
         }
     }
 
@@ -204,6 +214,7 @@ impl LatentFusionConfig {
             camera_dist: optimal_camera_dist(TRAIN_FOCAL_PX, 128, OBJECT_RADIUS, 1.0),
             block_convs: 2,
             pixel_norm: true,
+            render_depth: None,
         }
     }
 
@@ -224,6 +235,7 @@ impl LatentFusionConfig {
             camera_dist: f64::from(default_camera_dist(256)),
             block_convs: 2,
             pixel_norm: true,
+            render_depth: None,
         }
     }
 
@@ -257,7 +269,17 @@ impl LatentFusionConfig {
         equal_side("camera_encoder", "the camera volume's side (= voxels)", self.voxels, camera_side)?;
         let latent_side = halving("object_encoder", object_encoder.output_side(self.voxels))?;
         let render_side = halving("object_decoder", object_decoder.output_side(latent_side))?;
+        let render_depth = self.render_depth.unwrap_or(render_side);
+        if render_depth == 0 {
+            return Err(ConfigError::Side {
+                field: "render_depth",
+                what: "the frustum's depth",
+                expected: 1,
+                found: 0,
+            });
+        }
         let projected_side = halving("camera_decoder", camera_decoder.output_side(render_side))?;
+        let projected_depth = halving("camera_decoder", camera_decoder.output_side(render_depth))?;
         let image_side = halving("pixel_decoder", pixel_decoder.output_side(projected_side))?;
         equal_side("pixel_decoder", "the rendered side (= image_size)", self.image_size, image_side)?;
         Ok(ModelParts {
@@ -270,7 +292,9 @@ impl LatentFusionConfig {
             feature_side,
             latent_side,
             render_side,
+            render_depth,
             projected_side,
+            projected_depth,
         })
     }
 }

@@ -42,6 +42,8 @@ pub struct LatentFusion {
     pub heads: Heads,
     /// Side N of the object grid sampled by T_c→o.
     pub voxels: usize,
+    /// Depth samples of the rendering frustum filled by T_o→c.
+    pub render_depth: usize,
 }
 
 /// What [`LatentFusion::render`] returns for each output view.
@@ -77,13 +79,14 @@ impl LatentFusionConfig {
             camera_decoder: BlockStack3dConfig::new(parts.camera_decoder.clone()).init(device),
             project: ProjectConfig::new(
                 parts.camera_decoder.channels_out(),
-                parts.projected_side,
+                parts.projected_depth,
                 parts.pixel_decoder.channels_in(),
             )
             .init(device),
             heads: HeadsConfig::new(parts.pixel_decoder.channels_out()).init(device),
             pixel_decoder: UNet2dConfig::new(parts.pixel_decoder).init(device),
             voxels: self.voxels,
+            render_depth: parts.render_depth,
         })
     }
 }
@@ -129,7 +132,7 @@ impl LatentFusion {
         let [b, c, d, h, w] = z.dims();
         let v = views_per_object;
         let z = z.unsqueeze_dim::<6>(1).expand([b, v, c, d, h, w]).reshape([b * v, c, d, h, w]); // [B·V, C_obj, N³]
-        let z = object_to_camera(z, cameras, [d, h, w]); // [B·V, C_obj, N, N, N] (camera frustum)
+        let z = object_to_camera(z, cameras, [self.render_depth, h, w]); // [B·V, C_obj, D_r, N, N] (camera frustum)
         let z = self.camera_decoder.forward(z); // [B·V, C_cam, N, N, N]
         let latent_2d = self.project.forward(z); // [B·V, C′, N, N]
         let y = self.pixel_decoder.forward(latent_2d.clone()); // [B·V, C_pix, S, S]
@@ -184,6 +187,28 @@ mod tests {
         assert_eq!(out.latent_2d.dims(), [b * v_out, 16, 8, 8]);
         let depth = out.depth.into_data().try_into_vec::<f32>().expect("f32 data");
         assert!(depth.iter().all(|&d| d == 0.0), "the zero-initialised depth head starts at exactly 0");
+    }
+
+    #[test]
+    fn a_shallow_frustum_renders_a_finer_image_plane() {
+        let device = Device::flex();
+        device.seed(0);
+        // h_obj upsamples the 8³ latent to 16³; the frustum keeps 4 of its 16 depths; h_pix has one U less.
+        let config = LatentFusionConfig {
+            object_decoder: "8,U,8".into(),
+            pixel_decoder: "16,D,16,D,16:16,U,16,U,8,U,8".into(),
+            render_depth: Some(4),
+            ..LatentFusionConfig::smoke()
+        };
+        let model = config.init(&device).expect("valid config");
+        assert_eq!(model.project.conv.weight.dims(), [16, 8 * 4, 1, 1], "p↓ flattens 8 channels × 4 depths");
+        let (b, v_out, s) = (1, 2, config.image_size);
+        let latent = Tensor::<5>::random([b, 8, 8, 8, 8], Distribution::Normal(0.0, 1.0), &device);
+        let out = model.render(latent, &cameras(b * v_out, s, 2, &device), v_out);
+        assert_eq!(out.latent_2d.dims(), [b * v_out, 16, 16, 16]);
+        assert_eq!(out.mask_logits.dims(), [b * v_out, 1, s, s]);
+        let zero = LatentFusionConfig { render_depth: Some(0), ..config };
+        assert!(zero.parts().unwrap_err().to_string().contains("render_depth"));
     }
 
     /// Counts the float parameters with and without a non-zero gradient, by module path.
