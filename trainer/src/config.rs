@@ -109,6 +109,9 @@ pub enum ConfigError {
     /// `block_convs` is neither 1 nor 2.
     #[error("model.block_convs must be 1 or 2, got {0}")]
     BlockConvs(usize),
+    /// `render_depth` is 0.
+    #[error("model.render_depth must be at least 1")]
+    RenderDepth,
     /// `camera_dist` is not a positive finite number.
     #[error("model.camera_dist must be positive and finite, got {0}")]
     CameraDist(f64),
@@ -271,12 +274,7 @@ impl LatentFusionConfig {
         let render_side = halving("object_decoder", object_decoder.output_side(latent_side))?;
         let render_depth = self.render_depth.unwrap_or(render_side);
         if render_depth == 0 {
-            return Err(ConfigError::Side {
-                field: "render_depth",
-                what: "the frustum's depth",
-                expected: 1,
-                found: 0,
-            });
+            return Err(ConfigError::RenderDepth);
         }
         let projected_side = halving("camera_decoder", camera_decoder.output_side(render_side))?;
         let projected_depth = halving("camera_decoder", camera_decoder.output_side(render_depth))?;

@@ -208,7 +208,7 @@ mod tests {
         assert_eq!(out.latent_2d.dims(), [b * v_out, 16, 16, 16]);
         assert_eq!(out.mask_logits.dims(), [b * v_out, 1, s, s]);
         let zero = LatentFusionConfig { render_depth: Some(0), ..config };
-        assert!(zero.parts().unwrap_err().to_string().contains("render_depth"));
+        assert_eq!(zero.parts().err(), Some(ConfigError::RenderDepth));
     }
 
     /// Counts the float parameters with and without a non-zero gradient, by module path.
