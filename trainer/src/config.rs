@@ -136,7 +136,7 @@ pub struct ModelParts {
     pub feature_side: usize,
     /// Side of the fused latent Ψ (after g_obj).
     pub latent_side: usize,
-    /// Side of the rendering frustum volume (after h_obj; h_cam keeps or resamples it).
+    /// Side of h_obj's output = the rendering frustum's image plane (h_cam keeps or resamples it).
     pub render_side: usize,
     /// Depth samples of the rendering frustum (`render_depth`, else `render_side`).
     pub render_depth: usize,
