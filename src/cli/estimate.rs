@@ -50,6 +50,7 @@ pub struct EstimateArgs {
 
 /// Runs the estimate and writes POSE.json and its overlay.
 pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
+    args.config.as_deref().map_or(Ok(()), super::scale::check)?;
     let config = args.config.as_deref().map_or(Ok(PoseConfig::default()), PoseConfig::load)?;
     let object = LatentObject::load(&args.object)?;
     let device = Device::flex();

@@ -59,6 +59,7 @@ pub struct EvaluateArgs {
 
 /// Runs the evaluation and prints the table.
 pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
+    args.config.as_deref().map_or(Ok(()), super::scale::check)?;
     let mut config = args.config.as_deref().map_or(Ok(PoseConfig::default()), PoseConfig::load)?;
     config.ref_views = args.ref_views.unwrap_or(config.ref_views);
     config.validate().map_err(|reason| anyhow::anyhow!("--ref-views: {reason}"))?;

@@ -51,6 +51,7 @@ enum ModeArg {
 
 /// Runs the job and prints the summary.
 pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
+    super::scale::check(&args.config)?;
     let mut cfg = GenerateConfig::load(&args.config)?;
     cfg.meshes = args.meshes.or(cfg.meshes);
     cfg.textures = args.textures.or(cfg.textures);

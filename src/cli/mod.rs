@@ -9,6 +9,7 @@ mod metrics;
 mod model;
 mod register;
 mod render;
+mod scale;
 mod train;
 
 use clap::{Parser, Subcommand};

@@ -34,6 +34,7 @@ pub struct TrainArgs {
 
 /// Runs training and prints where the run stands.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    super::scale::check(&args.config)?;
     let mut config = RunConfig::load(&args.config)?;
     config.train.workers = args.workers.unwrap_or(config.train.workers);
     config.train.steps = args.steps.unwrap_or(config.train.steps);
