@@ -7,26 +7,27 @@
 //! External files tolerate fields they do not use; every error names the file and the field.
 
 pub mod bop;
+mod files;
+mod json;
 pub mod moped;
 mod ply;
 pub mod shards;
 
 use std::path::{Path, PathBuf};
 
-use glam::{DMat4, DVec3};
-use image::{DynamicImage, ImageBuffer, Luma};
-use latentfusion_core::camera::CameraJson;
+use glam::DVec3;
 use latentfusion_core::shard::ShardError;
-use latentfusion_core::view::{DepthImage, View};
+use latentfusion_core::view::View;
 use latentfusion_core::{Camera, CameraError};
-use serde::de::DeserializeOwned;
-use serde_json::Value;
 
 use crate::metrics::ContinuousSymmetry;
 
 pub use bop::BopDataset;
 pub use moped::MopedDataset;
 pub use shards::ShardDataset;
+
+pub(crate) use files::{Pinhole, ViewFiles, file_name, image_size, load_view, make_camera, subdirs};
+pub(crate) use json::JsonFile;
 
 /// Errors of the dataset readers; each names the file and, where there is one, the field.
 #[derive(Debug, thiserror::Error)]
@@ -174,154 +175,6 @@ pub trait PoseDataset {
     fn load(&self, frame: &FrameRef) -> Result<View, ReaderError>;
 }
 
-/// A JSON file held as a tree; field reads name the file and the field's path in errors.
-pub(crate) struct JsonFile {
-    pub(crate) path: PathBuf,
-    pub(crate) root: Value,
-}
-
-impl JsonFile {
-    /// Reads and parses `path`.
-    pub(crate) fn read(path: &Path) -> Result<JsonFile, ReaderError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ReaderError::io(path, e))?;
-        let root = serde_json::from_str(&text)
-            .map_err(|source| ReaderError::Json { path: path.display().to_string(), source })?;
-        Ok(JsonFile { path: path.to_path_buf(), root })
-    }
-
-    /// Field `name` of `value`, which sits at path `at` in the file ("" for the root).
-    pub(crate) fn field<T: DeserializeOwned>(&self, value: &Value, at: &str, name: &str) -> Result<T, ReaderError> {
-        self.optional(value, at, name)?.ok_or_else(|| ReaderError::field(&self.path, join(at, name), "missing"))
-    }
-
-    /// Like [`JsonFile::field`], but `None` when the field is absent or null.
-    pub(crate) fn optional<T: DeserializeOwned>(
-        &self,
-        value: &Value,
-        at: &str,
-        name: &str,
-    ) -> Result<Option<T>, ReaderError> {
-        match value.get(name) {
-            None | Some(Value::Null) => Ok(None),
-            Some(v) => {
-                T::deserialize(v).map(Some).map_err(|e| ReaderError::field(&self.path, join(at, name), e.to_string()))
-            }
-        }
-    }
-
-    /// The root object's entries keyed by decimal ids (BOP's `"1"`, `"42"`), sorted by id.
-    pub(crate) fn numbered(&self) -> Result<Vec<(u32, &str, &Value)>, ReaderError> {
-        let map = self.root.as_object().ok_or_else(|| ReaderError::field(&self.path, "", "expected an object"))?;
-        let mut entries = Vec::with_capacity(map.len());
-        for (key, value) in map {
-            let id = key.parse().map_err(|_| ReaderError::field(&self.path, key, "key is not a decimal id"))?;
-            entries.push((id, key.as_str(), value));
-        }
-        entries.sort_by_key(|e| e.0);
-        Ok(entries)
-    }
-}
-
-fn join(at: &str, name: &str) -> String {
-    if at.is_empty() { name.into() } else { format!("{at}.{name}") }
-}
-
-/// An image size and a row-major K, in pixels.
-pub(crate) struct Pinhole {
-    /// Width and height.
-    pub(crate) size: (u32, u32),
-    /// The 3x3 intrinsic matrix, row-major.
-    pub(crate) k: [[f64; 3]; 3],
-}
-
-/// A validated camera from the pinhole and camera_from_object; `source` names the file and entry in
-/// errors. R is re-orthonormalised (through its quaternion).
-pub(crate) fn make_camera(source: &str, pinhole: &Pinhole, camera_from_object: DMat4) -> Result<Camera, ReaderError> {
-    let row = |i: usize| camera_from_object.row(i).to_array().map(|v| v as f32);
-    let rows = [row(0), row(1), row(2)];
-    let json = CameraJson {
-        width: pinhole.size.0,
-        height: pinhole.size.1,
-        k: pinhole.k.map(|r| r.map(|v| v as f32)),
-        r: rows.map(|r| [r[0], r[1], r[2]]),
-        t: rows.map(|r| r[3]),
-        viewport: None,
-        full_frame: None,
-        depth_scale: None,
-    };
-    Ok(Camera::from_json(&json, source)?)
-}
-
-/// Opens an image (format from its bytes).
-fn open_image(path: &Path) -> Result<DynamicImage, ReaderError> {
-    let reader = image::ImageReader::open(path).and_then(|r| r.with_guessed_format());
-    let decoded = reader.map_err(|e| ReaderError::io(path, e))?.decode();
-    decoded.map_err(|source| ReaderError::Image { path: path.display().to_string(), source })
-}
-
-/// An image's width and height from its header (no decoding).
-pub(crate) fn image_size(path: &Path) -> Result<(u32, u32), ReaderError> {
-    let reader = image::ImageReader::open(path).and_then(|r| r.with_guessed_format());
-    let size = reader.map_err(|e| ReaderError::io(path, e))?.into_dimensions();
-    size.map_err(|source| ReaderError::Image { path: path.display().to_string(), source })
-}
-
-/// The files of one view.
-pub(crate) struct ViewFiles {
-    /// Colour image (any 8/16-bit format; converted to 8-bit RGB).
-    pub(crate) color: PathBuf,
-    /// 16-bit grayscale depth PNG.
-    pub(crate) depth: PathBuf,
-    /// Mask image (non-zero = object).
-    pub(crate) mask: PathBuf,
-}
-
-/// Decodes a view's files: depth = count · `frame.depth_unit`, mask 0/255; all images must have the
-/// camera's size.
-pub(crate) fn load_view(files: &ViewFiles, frame: &FrameRef) -> Result<View, ReaderError> {
-    let color = open_image(&files.color)?.to_rgb8();
-    let depth: DepthImage = match open_image(&files.depth)? {
-        DynamicImage::ImageLuma16(raw) => ImageBuffer::from_fn(raw.width(), raw.height(), |x, y| {
-            Luma([(f64::from(raw.get_pixel(x, y).0[0]) * frame.depth_unit) as f32])
-        }),
-        other => {
-            let reason = format!("expected 16-bit grayscale, found {:?}", other.color());
-            return Err(ReaderError::field(&files.depth, "depth", reason));
-        }
-    };
-    let mut mask = open_image(&files.mask)?.to_luma8();
-    mask.pixels_mut().for_each(|p| p.0[0] = if p.0[0] > 0 { 255 } else { 0 });
-    let k = &frame.camera.intrinsics;
-    let sizes =
-        [(&files.color, color.dimensions()), (&files.depth, depth.dimensions()), (&files.mask, mask.dimensions())];
-    for (path, size) in sizes {
-        if size != (k.width, k.height) {
-            let reason = format!("image is {}x{}, the camera's is {}x{}", size.0, size.1, k.width, k.height);
-            return Err(ReaderError::field(path, "size", reason));
-        }
-    }
-    Ok(View { color, depth, mask, camera: frame.camera })
-}
-
-/// The sub-folders of `dir`, sorted by name.
-pub(crate) fn subdirs(dir: &Path) -> Result<Vec<PathBuf>, ReaderError> {
-    let io = |e| ReaderError::io(dir, e);
-    let mut dirs = Vec::new();
-    for entry in std::fs::read_dir(dir).map_err(io)? {
-        let path = entry.map_err(io)?.path();
-        if path.is_dir() {
-            dirs.push(path);
-        }
-    }
-    dirs.sort();
-    Ok(dirs)
-}
-
-/// The file name of `path` as text ("" when it has none).
-pub(crate) fn file_name(path: &Path) -> &str {
-    path.file_name().and_then(|n| n.to_str()).unwrap_or_default()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -333,18 +186,5 @@ mod tests {
         assert_eq!(bounding_centre(&points), DVec3::new(1.0, 0.5, 0.0));
         assert!((bounding_diameter(&points) - 2.0 * 1.25f64.sqrt()).abs() < 1e-12);
         assert_eq!(bounding_diameter(&[]), 0.0);
-    }
-
-    #[test]
-    fn json_fields_name_their_path() {
-        let file = JsonFile { path: "f.json".into(), root: serde_json::json!({"2": {"a": [1, 2]}, "10": {"a": "x"}}) };
-        let entries = file.numbered().unwrap();
-        assert_eq!(entries.iter().map(|e| e.0).collect::<Vec<_>>(), vec![2, 10]);
-        let a: [f64; 2] = file.field(entries[0].2, "2", "a").unwrap();
-        assert_eq!(a, [1.0, 2.0]);
-        let wrong = file.field::<[f64; 2]>(entries[1].2, "10", "a").unwrap_err().to_string();
-        assert!(wrong.contains("f.json") && wrong.contains("`10.a`"), "{wrong}");
-        let missing = file.field::<f64>(entries[0].2, "2", "b").unwrap_err().to_string();
-        assert!(missing.contains("`2.b`: missing"), "{missing}");
     }
 }
