@@ -93,6 +93,23 @@ fn inspect_lists_objects_and_writes_a_contact_sheet() {
 }
 
 #[test]
+fn categories_flag_chooses_the_procedural_objects() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("d");
+    ok(generate(&data, &["--categories", "primitives,mug"]).output().unwrap());
+    let mut cmd = bin();
+    cmd.args(["inspect"]).arg(data.join("shard-000000.tar")).arg("--out").arg(tmp.path().join("s.png"));
+    let text = ok(cmd.output().unwrap());
+    let sources: Vec<&str> = text.split_whitespace().filter(|w| w.starts_with("procedural:")).collect();
+    assert_eq!(sources.len(), 2, "{text}");
+    assert!(sources.iter().all(|s| ["procedural:primitives", "procedural:mug"].contains(s)), "{text}");
+    let out = generate(&tmp.path().join("e"), &["--categories", "chairs"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("chairs") && err.contains("primitives"), "{err}");
+}
+
+#[test]
 fn bad_input_gives_clear_errors_not_panics() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("bad.toml");

@@ -15,6 +15,7 @@ use latentfusion_core::{Camera, Rigid, seed};
 use latentfusion_generator::config::{GenerateConfig, Mode};
 use latentfusion_generator::job::Job;
 use latentfusion_generator::mesh::{TriMesh, load_mesh};
+use latentfusion_generator::procedural::{Category, random_object};
 use latentfusion_generator::render::{Light, Material, Object, RenderSettings, render_counted};
 use latentfusion_generator::scene::{sample_lights, sample_pose, view_camera};
 use latentfusion_generator::worker::Worker;
@@ -110,7 +111,7 @@ fn pipeline_throughput(out: &Path) -> Value {
 
 fn procedural_case(cfg: &GenerateConfig, i: u64) -> Case {
     let mut rng = seed::rng(99, &[i]);
-    let (category, mut mesh) = latentfusion_generator::procedural::random_object(&mut rng);
+    let (category, mut mesh) = random_object(&Category::DEFAULT, &mut rng);
     mesh.normalize(1.0);
     Case { name: format!("procedural {}", category.name()), views: views(cfg, i), mesh }
 }

@@ -7,6 +7,8 @@ use latentfusion_core::Intrinsics;
 use latentfusion_core::config_file::{ConfigFile, ConfigReadError};
 use serde::{Deserialize, Serialize};
 
+use crate::procedural::Category;
+
 /// Config errors; every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -112,6 +114,9 @@ pub struct GenerateConfig {
     pub bounces: u32,
     /// Hard shadows from the point lights (the original had none).
     pub shadows: bool,
+    /// Procedural categories, drawn uniformly per object (repeat one to weight it); default the
+    /// seven ShapeNet-like ones, `"primitives"` is the feasibility prototype's simple objects.
+    pub categories: Vec<Category>,
     /// Use the meshes of this folder instead of procedural objects.
     pub meshes: Option<PathBuf>,
     /// Draw image textures from this folder instead of procedural textures.
@@ -162,6 +167,7 @@ impl Default for GenerateConfig {
             spp: 1,
             bounces: 0,
             shadows: true,
+            categories: Category::DEFAULT.to_vec(),
             meshes: None,
             textures: None,
             diameter: [0.5, 1.0],
@@ -255,6 +261,12 @@ impl GenerateConfig {
                 return bad(field, "must be at least 1".into());
             }
         }
+        if self.categories.is_empty() {
+            return bad("categories", "expected at least one category".into());
+        }
+        if self.meshes.is_some() && self.categories != Category::DEFAULT {
+            return bad("categories", "chooses procedural objects; it does not apply with meshes".into());
+        }
         if self.views > 1000 {
             return bad("views", format!("at most 1000 views per object (3-digit member names), got {}", self.views));
         }
@@ -279,6 +291,13 @@ mod tests {
         assert_eq!(c, GenerateConfig::default());
         assert_eq!(c.camera.intrinsics(), Intrinsics::ORIGINAL);
         assert!((c.camera_dist() - 5.783).abs() < 1e-3);
+    }
+
+    #[test]
+    fn categories_parse_by_name() {
+        let c =
+            GenerateConfig::parse("[generate]\ncategories = [\"primitives\", \"mug\"]\n", Path::new("x.toml")).unwrap();
+        assert_eq!(c.categories, [Category::Primitives, Category::Mug]);
     }
 
     #[test]
@@ -307,6 +326,9 @@ mod tests {
             ("views = 0", "views"),
             ("roughness = [0.0, 0.5]", "roughness"),
             ("mode = \"half\"", "mode"),
+            ("categories = []", "categories"),
+            ("categories = [\"chairs\"]", "categories"),
+            ("categories = [\"mug\"]\nmeshes = \"m\"", "categories"),
         ] {
             let e = GenerateConfig::parse(&format!("[generate]\n{text}\n"), Path::new("c.toml")).unwrap_err();
             assert!(e.to_string().contains(key), "{text}: {e}");

@@ -253,7 +253,7 @@ impl Job {
     fn object_mesh(&self, g: usize, rng: &mut seed::Rng) -> Result<(String, String, TriMesh), Failure> {
         match &self.source {
             Source::Procedural => {
-                let (category, mesh) = crate::procedural::random_object(rng);
+                let (category, mesh) = crate::procedural::random_object(&self.cfg.categories, rng);
                 let name = category.name();
                 Ok((format!("{g:06}-{name}"), format!("procedural:{name}"), mesh))
             }

@@ -6,6 +6,7 @@ use anyhow::Context;
 use clap::Args;
 use latentfusion_generator::config::{GenerateConfig, Mode};
 use latentfusion_generator::job::Job;
+use latentfusion_generator::procedural::Category;
 use latentfusion_generator::worker::Worker;
 
 /// Flags override the config file's values.
@@ -23,6 +24,9 @@ pub struct GenerateArgs {
     /// Draw image textures from this folder (e.g. MS-COCO train2017) instead of procedural ones.
     #[arg(long)]
     textures: Option<PathBuf>,
+    /// Procedural categories, comma-separated (chair, table, mug, bottle, lamp, tool, assembly, primitives).
+    #[arg(long, value_delimiter = ',', value_parser = parse_category)]
+    categories: Option<Vec<Category>>,
     /// Number of objects in the dataset.
     #[arg(long)]
     objects: Option<usize>,
@@ -43,6 +47,13 @@ pub struct GenerateArgs {
     num_shards: Option<usize>,
 }
 
+fn parse_category(name: &str) -> Result<Category, String> {
+    Category::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = Category::ALL.iter().map(|c| c.name()).collect();
+        format!("unknown category {name:?}; expected one of {}", names.join(", "))
+    })
+}
+
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 enum ModeArg {
     Full,
@@ -55,6 +66,7 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     let mut cfg = GenerateConfig::load(&args.config)?;
     cfg.meshes = args.meshes.or(cfg.meshes);
     cfg.textures = args.textures.or(cfg.textures);
+    cfg.categories = args.categories.unwrap_or(cfg.categories);
     cfg.objects = args.objects.unwrap_or(cfg.objects);
     cfg.views = args.views.unwrap_or(cfg.views);
     cfg.seed = args.seed.unwrap_or(cfg.seed);

@@ -61,6 +61,11 @@ fn random_part(rng: &mut impl Rng, symmetric: bool) -> TriMesh {
             transformed(extrusion(&outline, dims.y, bevel), Affine3A::from_scale(Vec3::new(dims.x, 1.0, dims.z)))
         }
     };
+    unit_diagonal(m)
+}
+
+/// `m` centred on its bounding box and scaled to a unit bounding diagonal.
+pub(super) fn unit_diagonal(m: TriMesh) -> TriMesh {
     let b = m.bounds();
     transformed(
         m,
@@ -70,7 +75,7 @@ fn random_part(rng: &mut impl Rng, symmetric: bool) -> TriMesh {
 
 /// A random vertex of `m` and its normal; with `symmetric`, the one farthest from x = 0 out of a
 /// few draws, reflected to the +x side (its mirror image is on the mirrored twin).
-fn surface_point(rng: &mut impl Rng, m: &TriMesh, symmetric: bool) -> (Vec3, Vec3) {
+pub(super) fn surface_point(rng: &mut impl Rng, m: &TriMesh, symmetric: bool) -> (Vec3, Vec3) {
     let draws = if symmetric { 8 } else { 1 };
     let pick = (0..draws)
         .map(|_| rng.random_range(0..m.positions.len()))
@@ -82,7 +87,7 @@ fn surface_point(rng: &mut impl Rng, m: &TriMesh, symmetric: bool) -> (Vec3, Vec
 
 /// `child` (unit diagonal) scaled to `size` and turned so that one of its surface points faces
 /// into the parent's surface at `p` (normal `n`), sunk a little below it.
-fn attached(rng: &mut impl Rng, child: TriMesh, size: f32, p: Vec3, n: Vec3) -> TriMesh {
+pub(super) fn attached(rng: &mut impl Rng, child: TriMesh, size: f32, p: Vec3, n: Vec3) -> TriMesh {
     let i = rng.random_range(0..child.positions.len());
     let (q, m) = (child.positions[i] * size, child.normals[i]);
     let turn = Quat::from_axis_angle(n, rng.random_range(0.0..std::f32::consts::TAU)) * Quat::from_rotation_arc(-m, n);

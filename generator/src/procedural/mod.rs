@@ -9,6 +9,7 @@ pub mod profile;
 mod assembly;
 mod compose;
 mod grid;
+mod primitives;
 #[cfg(test)]
 mod tests;
 
@@ -16,8 +17,9 @@ use rand::Rng;
 
 use crate::mesh::TriMesh;
 
-/// Object category of a procedural object.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Object category of a procedural object (`[generate] categories`, lower-case names).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Category {
     /// Seat, back, four legs, optional arms.
     Chair,
@@ -33,11 +35,14 @@ pub enum Category {
     Tool,
     /// 3 to 8 random parts glued together, often mirror-symmetric.
     Assembly,
+    /// 1 to 3 ellipsoids, boxes and elliptic cylinders glued together (the CPU feasibility
+    /// prototype's objects); not in the default draw.
+    Primitives,
 }
 
 impl Category {
-    /// Every category, in declaration order.
-    pub const ALL: [Category; 7] = [
+    /// The ShapeNet-like categories drawn by default, in declaration order.
+    pub const DEFAULT: [Category; 7] = [
         Category::Chair,
         Category::Table,
         Category::Mug,
@@ -46,6 +51,23 @@ impl Category {
         Category::Tool,
         Category::Assembly,
     ];
+
+    /// Every category, in declaration order.
+    pub const ALL: [Category; 8] = [
+        Category::Chair,
+        Category::Table,
+        Category::Mug,
+        Category::Bottle,
+        Category::Lamp,
+        Category::Tool,
+        Category::Assembly,
+        Category::Primitives,
+    ];
+
+    /// The category called `name` (as [`Category::name`] gives it).
+    pub fn from_name(name: &str) -> Option<Category> {
+        Category::ALL.into_iter().find(|c| c.name() == name)
+    }
 
     /// Lower-case name, e.g. for object ids.
     pub fn name(self) -> &'static str {
@@ -57,6 +79,7 @@ impl Category {
             Category::Lamp => "lamp",
             Category::Tool => "tool",
             Category::Assembly => "assembly",
+            Category::Primitives => "primitives",
         }
     }
 }
@@ -71,11 +94,12 @@ pub fn object(category: Category, rng: &mut impl Rng) -> TriMesh {
         Category::Lamp => compose::lamp(rng),
         Category::Tool => compose::tool(rng),
         Category::Assembly => assembly::assembly(rng),
+        Category::Primitives => primitives::primitives(rng),
     }
 }
 
-/// A random object of a uniformly drawn category.
-pub fn random_object(rng: &mut impl Rng) -> (Category, TriMesh) {
-    let category = Category::ALL[rng.random_range(0..Category::ALL.len())];
+/// A random object of a category drawn uniformly from `categories` (not empty; repeat one to weight it).
+pub fn random_object(categories: &[Category], rng: &mut impl Rng) -> (Category, TriMesh) {
+    let category = categories[rng.random_range(0..categories.len())];
     (category, object(category, rng))
 }

@@ -97,7 +97,11 @@ fn every_category_gives_valid_closed_connected_objects() {
             assert_well_formed(&m, &what);
             let tris = m.triangles.len();
             assert!((2_000..=20_000).contains(&tris), "{what}: {tris} triangles");
-            let min_slots = if category == Category::Assembly { 3 } else { 2 };
+            let min_slots = match category {
+                Category::Assembly => 3,
+                Category::Primitives => 1,
+                _ => 2,
+            };
             assert!(m.materials.len() >= min_slots, "{what}: {} slots", m.materials.len());
             for slot in 0..m.materials.len() as u32 {
                 let part = component(&m, slot);
@@ -129,7 +133,7 @@ fn random_objects_vary_in_category_and_proportions() {
     let mut seen = Vec::new();
     let aspects: Vec<f32> = (0..30)
         .map(|_| {
-            let (category, m) = random_object(&mut rng);
+            let (category, m) = random_object(&Category::DEFAULT, &mut rng);
             seen.push(category);
             let e = m.bounds().max - m.bounds().min;
             e.max_element() / e.min_element()
@@ -137,6 +141,6 @@ fn random_objects_vary_in_category_and_proportions() {
         .collect();
     let (lo, hi) = aspects.iter().fold((f32::MAX, 0.0f32), |(lo, hi), &a| (lo.min(a), hi.max(a)));
     assert!(lo < 1.5 && hi > 4.0 && hi / lo > 3.0, "aspect ratios only span {lo}..{hi}");
-    let distinct = Category::ALL.iter().filter(|c| seen.contains(c)).count();
+    let distinct = Category::DEFAULT.iter().filter(|c| seen.contains(c)).count();
     assert!(distinct >= 5, "only {distinct} categories in 30 draws");
 }
