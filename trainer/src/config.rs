@@ -175,26 +175,25 @@ impl LatentFusionConfig {
         }
     }
 
-    /// A CPU training config: 64² images, 16³ voxels, depth input, mean fusion, one conv stage per
-    /// block (about the loss per step of two, half the step time), 555k parameters, most of them in
-    /// the 2-D U-Nets at low resolution; the 3-D parts stay 8–16 channels wide. Mean fusion, not the
-    /// ConvGRU: at this scale the GRU learned the mask more slowly (mask BCE 0.28 against 0.23 at
-    /// step 200).
+    /// A CPU training config (configs/cpu-small.toml): 64² images, 16³ voxels, depth input, mean
+    /// fusion, the CPU feasibility prototype's shallow 2-D parts, one conv per block without
+    /// PixelNorm, 78k parameters. At an hour of CPU steps it beat the deeper 555k-parameter U-Nets
+    /// (trained at lr 1e-2, see the README), and the ConvGRU learned the mask more slowly.
     pub fn cpu_small() -> Self {
         LatentFusionConfig {
             image_size: 64,
             voxels: 16,
             input_depth: true,
-            pixel_encoder: "16,D,32,D,48,D,64,D,96:96,U,64,U,32".into(),
+            pixel_encoder: "16,D,32,D,32:32".into(),
             camera_encoder: "8,16".into(),
             object_encoder: "16,16".into(),
             fusion: FusionKind::Mean,
             object_decoder: "none".into(),
             camera_decoder: "16,16".into(),
-            pixel_decoder: "64,D,96,D,96:96,U,96,U,48,U,32,U,16".into(),
+            pixel_decoder: "64:64,U,32,U,16,16".into(),
             camera_dist: f64::from(default_camera_dist(64)),
             block_convs: 1,
-            pixel_norm: true,
+            pixel_norm: false,
             render_depth: None,
         }
     }
