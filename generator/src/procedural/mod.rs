@@ -52,17 +52,16 @@ impl Category {
         Category::Assembly,
     ];
 
-    /// Every category, in declaration order.
-    pub const ALL: [Category; 8] = [
-        Category::Chair,
-        Category::Table,
-        Category::Mug,
-        Category::Bottle,
-        Category::Lamp,
-        Category::Tool,
-        Category::Assembly,
-        Category::Primitives,
-    ];
+    /// Every category, in declaration order: the default ones, then primitives.
+    pub const ALL: [Category; 8] = {
+        let mut all = [Category::Primitives; 8];
+        let mut i = 0;
+        while i < Self::DEFAULT.len() {
+            all[i] = Self::DEFAULT[i];
+            i += 1;
+        }
+        all
+    };
 
     /// The category called `name` (as [`Category::name`] gives it).
     pub fn from_name(name: &str) -> Option<Category> {
@@ -84,7 +83,8 @@ impl Category {
     }
 }
 
-/// A random object of `category` (about 2k to 20k triangles, one connected shape).
+/// A random object of `category` (about 2k to 20k triangles, under 1k for a single box; one connected
+/// shape).
 pub fn object(category: Category, rng: &mut impl Rng) -> TriMesh {
     match category {
         Category::Chair => compose::chair(rng),

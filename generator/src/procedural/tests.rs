@@ -95,13 +95,13 @@ fn every_category_gives_valid_closed_connected_objects() {
             let m = object(category, &mut seed::rng(11, &[s]));
             let what = format!("{}#{s}", category.name());
             assert_well_formed(&m, &what);
-            let tris = m.triangles.len();
-            assert!((2_000..=20_000).contains(&tris), "{what}: {tris} triangles");
-            let min_slots = match category {
-                Category::Assembly => 3,
-                Category::Primitives => 1,
-                _ => 2,
+            let (min_tris, min_slots) = match category {
+                Category::Assembly => (2_000, 3),
+                Category::Primitives => (500, 1),
+                _ => (2_000, 2),
             };
+            let tris = m.triangles.len();
+            assert!((min_tris..=20_000).contains(&tris), "{what}: {tris} triangles");
             assert!(m.materials.len() >= min_slots, "{what}: {} slots", m.materials.len());
             for slot in 0..m.materials.len() as u32 {
                 let part = component(&m, slot);
