@@ -77,4 +77,13 @@ fn eval_recon_reports_the_network_and_both_baselines() {
     let missing = eval(&tmp.path().join("nowhere"), &data, &out, &[]);
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("nowhere"));
+
+    // A TOML --config is checked end to end like every command's: a key in the wrong section names itself.
+    let bad = tmp.path().join("bad.toml");
+    let smoke = std::fs::read_to_string("configs/smoke.toml").unwrap();
+    std::fs::write(&bad, smoke.replacen("[generate]\n", "[generate]\nrender_depth = 8\n", 1)).unwrap();
+    let misplaced = eval(&run, &data, &out, &["--config", bad.to_str().unwrap()]);
+    assert!(!misplaced.status.success());
+    let stderr = String::from_utf8_lossy(&misplaced.stderr);
+    assert!(stderr.contains("render_depth") && stderr.contains("bad.toml"), "{stderr}");
 }

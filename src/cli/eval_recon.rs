@@ -38,6 +38,9 @@ pub struct EvalReconArgs {
 
 /// Runs the evaluation and prints the means.
 pub fn run(args: EvalReconArgs) -> anyhow::Result<()> {
+    if let Some(toml) = args.config.as_deref().filter(|p| p.extension().is_some_and(|e| e == "toml")) {
+        super::scale::check(toml)?;
+    }
     let options = EvalOptions {
         checkpoint: resolve_checkpoint(args.checkpoint)?,
         config: args.config,
