@@ -143,9 +143,6 @@ pub struct MetricsBlock {
     pub frames: usize,
 }
 
-/// Number of f64 metrics in a [`MetricsBlock`].
-const METRICS: usize = 12;
-
 impl MetricsBlock {
     /// The metrics of one object's frames.
     fn of_frames(frames: &[&FrameErrors]) -> MetricsBlock {
@@ -172,65 +169,25 @@ impl MetricsBlock {
         }
     }
 
-    /// The metrics in declaration order.
-    fn metrics(&self) -> [f64; METRICS] {
-        [
-            self.add_auc,
-            self.adds_auc,
-            self.proj2d_auc,
-            self.add_auc_exact,
-            self.adds_auc_exact,
-            self.add_recall_01d,
-            self.adds_recall_01d,
-            self.add_zflip_recall_01d,
-            self.proj2d_recall_5px,
-            self.rete_5deg_5cm,
-            self.mssd_ar,
-            self.mspd_ar,
-        ]
-    }
-
-    /// The inverse of [`MetricsBlock::metrics`].
-    fn from_metrics(m: [f64; METRICS], frames: usize) -> MetricsBlock {
-        let [
-            add_auc,
-            adds_auc,
-            proj2d_auc,
-            add_auc_exact,
-            adds_auc_exact,
-            add_recall_01d,
-            adds_recall_01d,
-            add_zflip_recall_01d,
-            proj2d_recall_5px,
-            rete_5deg_5cm,
-            mssd_ar,
-            mspd_ar,
-        ] = m;
-        MetricsBlock {
-            add_auc,
-            adds_auc,
-            proj2d_auc,
-            add_auc_exact,
-            adds_auc_exact,
-            add_recall_01d,
-            adds_recall_01d,
-            add_zflip_recall_01d,
-            proj2d_recall_5px,
-            rete_5deg_5cm,
-            mssd_ar,
-            mspd_ar,
-            frames,
-        }
-    }
-
     /// Each metric averaged over `blocks` (0 if there are none); `frames` is their total.
     fn mean(blocks: &[&MetricsBlock]) -> MetricsBlock {
         let n = blocks.len().max(1) as f64;
-        let mut sum = [0.0; METRICS];
-        for b in blocks {
-            sum.iter_mut().zip(b.metrics()).for_each(|(s, v)| *s += v);
+        let avg = |f: fn(&MetricsBlock) -> f64| blocks.iter().fold(0.0, |sum, b| sum + f(b)) / n;
+        MetricsBlock {
+            add_auc: avg(|b| b.add_auc),
+            adds_auc: avg(|b| b.adds_auc),
+            proj2d_auc: avg(|b| b.proj2d_auc),
+            add_auc_exact: avg(|b| b.add_auc_exact),
+            adds_auc_exact: avg(|b| b.adds_auc_exact),
+            add_recall_01d: avg(|b| b.add_recall_01d),
+            adds_recall_01d: avg(|b| b.adds_recall_01d),
+            add_zflip_recall_01d: avg(|b| b.add_zflip_recall_01d),
+            proj2d_recall_5px: avg(|b| b.proj2d_recall_5px),
+            rete_5deg_5cm: avg(|b| b.rete_5deg_5cm),
+            mssd_ar: avg(|b| b.mssd_ar),
+            mspd_ar: avg(|b| b.mspd_ar),
+            frames: blocks.iter().map(|b| b.frames).sum(),
         }
-        MetricsBlock::from_metrics(sum.map(|s| s / n), blocks.iter().map(|b| b.frames).sum())
     }
 }
 
@@ -329,47 +286,56 @@ mod tests {
         assert!((report.mean.mssd_ar - 80.0).abs() < 1e-9);
     }
 
+    /// The published metric keys of a block, besides `frames`.
+    const METRIC_KEYS: [&str; 12] = [
+        "add_auc",
+        "adds_auc",
+        "proj2d_auc",
+        "add_auc_exact",
+        "adds_auc_exact",
+        "add_recall_0.1d",
+        "adds_recall_0.1d",
+        "add_zflip_recall_0.1d",
+        "proj2d_recall_5px",
+        "rete_5deg_5cm",
+        "mssd_ar",
+        "mspd_ar",
+    ];
+
     #[test]
     fn json_has_exactly_the_published_keys() {
         let report = summarize(&[frame("obj_000001", 0.01, 1.0, 1.0, 0.01)]);
         let json = serde_json::to_value(&report).unwrap();
-        let keys: Vec<&str> = json["mean"].as_object().unwrap().keys().map(String::as_str).collect();
-        let mut expected = vec![
-            "add_auc",
-            "adds_auc",
-            "proj2d_auc",
-            "add_auc_exact",
-            "adds_auc_exact",
-            "add_recall_0.1d",
-            "adds_recall_0.1d",
-            "add_zflip_recall_0.1d",
-            "proj2d_recall_5px",
-            "rete_5deg_5cm",
-            "mssd_ar",
-            "mspd_ar",
-            "frames",
-        ];
-        let mut sorted = keys.clone();
-        sorted.sort_unstable();
+        let mut keys: Vec<&str> = json["mean"].as_object().unwrap().keys().map(String::as_str).collect();
+        let mut expected = [&METRIC_KEYS[..], &["frames"]].concat();
+        keys.sort_unstable();
         expected.sort_unstable();
-        assert_eq!(sorted, expected);
+        assert_eq!(keys, expected);
         assert!(json["objects"]["obj_000001"]["add_recall_0.1d"].is_number());
         let back: MetricsReport = serde_json::from_value(json).unwrap();
         assert_eq!(back, report);
     }
 
     #[test]
-    fn metrics_array_round_trips_field_by_field() {
-        let block = MetricsBlock::from_metrics(std::array::from_fn(|i| i as f64), 7);
-        assert_eq!(block.metrics(), std::array::from_fn(|i| i as f64));
-        assert_eq!((block.add_auc, block.mssd_ar, block.mspd_ar), (0.0, 10.0, 11.0));
+    fn the_mean_averages_each_metric_and_totals_the_frames() {
+        // Block `scale`: metric i is scale · (i + 1), so a field averaged from another field shows.
+        let block = |scale: f64, frames: usize| -> MetricsBlock {
+            let mut map: serde_json::Map<String, serde_json::Value> =
+                METRIC_KEYS.iter().enumerate().map(|(i, k)| (k.to_string(), (scale * (i + 1) as f64).into())).collect();
+            map.insert("frames".into(), frames.into());
+            serde_json::from_value(map.into()).unwrap()
+        };
+        let mean = serde_json::to_value(MetricsBlock::mean(&[&block(1.0, 2), &block(3.0, 5)])).unwrap();
+        for (i, key) in METRIC_KEYS.iter().enumerate() {
+            assert_eq!(mean[key].as_f64(), Some(2.0 * (i + 1) as f64), "{key}");
+        }
+        assert_eq!(mean["frames"].as_u64(), Some(7));
     }
 
     #[test]
     fn no_frames_give_an_empty_report() {
         let report = summarize(&[]);
         assert!(report.objects.is_empty());
-        assert_eq!(report.mean.frames, 0);
-        assert_eq!(report.mean.metrics(), [0.0; METRICS]);
+        assert_eq!(report.mean, MetricsBlock::default());
     }
 }
