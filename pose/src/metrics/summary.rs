@@ -172,22 +172,28 @@ impl MetricsBlock {
     /// Each metric averaged over `blocks` (0 if there are none); `frames` is their total.
     fn mean(blocks: &[&MetricsBlock]) -> MetricsBlock {
         let n = blocks.len().max(1) as f64;
-        let avg = |f: fn(&MetricsBlock) -> f64| blocks.iter().fold(0.0, |sum, b| sum + f(b)) / n;
-        MetricsBlock {
-            add_auc: avg(|b| b.add_auc),
-            adds_auc: avg(|b| b.adds_auc),
-            proj2d_auc: avg(|b| b.proj2d_auc),
-            add_auc_exact: avg(|b| b.add_auc_exact),
-            adds_auc_exact: avg(|b| b.adds_auc_exact),
-            add_recall_01d: avg(|b| b.add_recall_01d),
-            adds_recall_01d: avg(|b| b.adds_recall_01d),
-            add_zflip_recall_01d: avg(|b| b.add_zflip_recall_01d),
-            proj2d_recall_5px: avg(|b| b.proj2d_recall_5px),
-            rete_5deg_5cm: avg(|b| b.rete_5deg_5cm),
-            mssd_ar: avg(|b| b.mssd_ar),
-            mspd_ar: avg(|b| b.mspd_ar),
-            frames: blocks.iter().map(|b| b.frames).sum(),
+        macro_rules! averaged {
+            ($($field:ident),*) => {
+                MetricsBlock {
+                    $($field: blocks.iter().fold(0.0, |sum, b| sum + b.$field) / n,)*
+                    frames: blocks.iter().map(|b| b.frames).sum(),
+                }
+            };
         }
+        averaged!(
+            add_auc,
+            adds_auc,
+            proj2d_auc,
+            add_auc_exact,
+            adds_auc_exact,
+            add_recall_01d,
+            adds_recall_01d,
+            add_zflip_recall_01d,
+            proj2d_recall_5px,
+            rete_5deg_5cm,
+            mssd_ar,
+            mspd_ar
+        )
     }
 }
 
