@@ -25,7 +25,7 @@ pub struct GenerateArgs {
     #[arg(long)]
     textures: Option<PathBuf>,
     /// Procedural categories, comma-separated (chair, table, mug, bottle, lamp, tool, assembly, primitives).
-    #[arg(long, value_delimiter = ',', value_parser = parse_category)]
+    #[arg(long, value_delimiter = ',', value_parser = str::parse::<Category>)]
     categories: Option<Vec<Category>>,
     /// Number of objects in the dataset.
     #[arg(long)]
@@ -45,13 +45,6 @@ pub struct GenerateArgs {
     /// Number of workers; worker I writes shard files i with i mod N = I.
     #[arg(long)]
     num_shards: Option<usize>,
-}
-
-fn parse_category(name: &str) -> Result<Category, String> {
-    Category::from_name(name).ok_or_else(|| {
-        let names: Vec<&str> = Category::ALL.iter().map(|c| c.name()).collect();
-        format!("unknown category {name:?}; expected one of {}", names.join(", "))
-    })
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]

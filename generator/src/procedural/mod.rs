@@ -17,9 +17,9 @@ use rand::Rng;
 
 use crate::mesh::TriMesh;
 
-/// Object category of a procedural object (`[generate] categories`, lower-case names).
+/// Object category of a procedural object (`[generate] categories`, `--categories`: [`Category::name`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(try_from = "String", into = "&'static str")]
 pub enum Category {
     /// Seat, back, four legs, optional arms.
     Chair,
@@ -63,11 +63,6 @@ impl Category {
         all
     };
 
-    /// The category called `name` (as [`Category::name`] gives it).
-    pub fn from_name(name: &str) -> Option<Category> {
-        Category::ALL.into_iter().find(|c| c.name() == name)
-    }
-
     /// Lower-case name, e.g. for object ids.
     pub fn name(self) -> &'static str {
         match self {
@@ -80,6 +75,32 @@ impl Category {
             Category::Assembly => "assembly",
             Category::Primitives => "primitives",
         }
+    }
+}
+
+impl std::str::FromStr for Category {
+    type Err = String;
+
+    /// The category called `name` (as [`Category::name`] gives it); the error lists every name.
+    fn from_str(name: &str) -> Result<Category, String> {
+        Category::ALL.into_iter().find(|c| c.name() == name).ok_or_else(|| {
+            let names: Vec<&str> = Category::ALL.iter().map(|c| c.name()).collect();
+            format!("unknown category {name:?}; expected one of {}", names.join(", "))
+        })
+    }
+}
+
+impl TryFrom<String> for Category {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Category, String> {
+        name.parse()
+    }
+}
+
+impl From<Category> for &'static str {
+    fn from(category: Category) -> &'static str {
+        category.name()
     }
 }
 
