@@ -12,6 +12,7 @@
 pub mod camera;
 pub mod config_file;
 pub mod fsutil;
+pub mod hash;
 pub mod rotation;
 pub mod seed;
 pub mod shard;

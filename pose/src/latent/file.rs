@@ -6,6 +6,7 @@ use std::path::Path;
 
 use latentfusion_core::camera::CameraJson;
 use latentfusion_core::fsutil::write_atomic;
+use latentfusion_core::hash::fnv1a;
 use latentfusion_core::{Camera, Viewport};
 use latentfusion_trainer::config::LatentFusionConfig;
 use serde::{Deserialize, Serialize};
@@ -128,11 +129,6 @@ impl LatentObject {
             references,
         })
     }
-}
-
-/// 64-bit FNV-1a hash.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
 }
 
 #[cfg(test)]

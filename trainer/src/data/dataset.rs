@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use latentfusion_core::hash::fnv1a;
 use latentfusion_core::shard::{ShardReader, list_complete_shards};
 use latentfusion_core::{Intrinsics, seed};
 use rand::Rng;
@@ -116,7 +117,7 @@ impl ShardDataset {
             Holdout::Count(c) => c.min(n),
         };
         let mut order: Vec<(u64, usize)> =
-            self.objects.iter().enumerate().map(|(i, o)| (seed::derive(seed, &[fnv1a(&o.key)]), i)).collect();
+            self.objects.iter().enumerate().map(|(i, o)| (seed::derive(seed, &[fnv1a(o.key.as_bytes())]), i)).collect();
         order.sort_unstable();
         let mut held = vec![false; n];
         order.iter().take(count).for_each(|&(_, i)| held[i] = true);
@@ -132,11 +133,8 @@ impl ShardDataset {
     pub fn get<R: Rng>(&self, i: usize, rng: &mut R) -> Result<Sample, DataError> {
         let object = &self.objects[i];
         let reader = &self.shards[object.shard];
+        self.check_object(object)?;
         let (n_in, needed) = (self.config.input_views, self.config.input_views + self.config.target_views);
-        if object.views < needed {
-            let (shard, key) = (reader.tar_path().to_path_buf(), object.key.clone());
-            return Err(DataError::TooFewViews { shard, key, views: object.views, needed });
-        }
         let picks = rand::seq::index::sample(rng, object.views, needed).into_vec();
         let augment = &self.config.augment;
         let background = if augment.enabled { Some(self.backgrounds.for_sample(rng)?) } else { None };
@@ -160,6 +158,26 @@ impl ShardDataset {
             sample.input_clean.push(clean);
         }
         Ok(sample)
+    }
+
+    /// Views of all objects together.
+    pub fn views(&self) -> usize {
+        self.objects.iter().map(|o| o.views).sum()
+    }
+
+    /// Whether every object has the input + target views a sample needs (the error of the first
+    /// that has not, as [`ShardDataset::get`] would return it).
+    pub fn check_views(&self) -> Result<(), DataError> {
+        self.objects.iter().try_for_each(|o| self.check_object(o))
+    }
+
+    fn check_object(&self, object: &ObjectRef) -> Result<(), DataError> {
+        let needed = self.config.input_views + self.config.target_views;
+        if object.views < needed {
+            let (shard, key) = (self.shards[object.shard].tar_path().to_path_buf(), object.key.clone());
+            return Err(DataError::TooFewViews { shard, key, views: object.views, needed });
+        }
+        Ok(())
     }
 
     /// Reads and zooms one view (a crop-mode view with the full-frame K of its camera JSON).
@@ -194,11 +212,6 @@ fn check_config(config: &DataConfig) -> Result<(), DataError> {
     } else {
         Ok(())
     }
-}
-
-/// FNV-1a 64-bit hash of a key (stable across runs and platforms).
-fn fnv1a(key: &str) -> u64 {
-    key.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
 }
 
 /// View `v` of object `key`, zoomed to `size` x `size` with zoom distance `camera_dist` (clean, no
