@@ -169,16 +169,24 @@ fn render_writes_depth_matching_the_analytic_cube() {
     assert_eq!([16, 17, 46, 47].map(|x| mask.get_pixel(x, 24).0[0]), [0, 255, 255, 0]);
 }
 
+/// A 16x16 camera 3 units in front of the origin, looking down +z.
+fn write_camera(path: &Path) {
+    let json = r#"{"width": 16, "height": 16, "K": [[16, 0, 8], [0, 16, 8], [0, 0, 1]],
+        "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "t": [0, 0, 3]}"#;
+    std::fs::write(path, json).unwrap();
+}
+
+/// A unit right tetrahedron as OBJ.
+fn write_tetrahedron(path: &Path) {
+    std::fs::write(path, "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n").unwrap();
+}
+
 #[test]
 fn a_bad_mesh_is_skipped_and_listed_never_aborting_the_run() {
     let tmp = tempfile::tempdir().unwrap();
     let meshes = tmp.path().join("meshes");
     std::fs::create_dir_all(&meshes).unwrap();
-    std::fs::write(
-        meshes.join("a_tri.obj"),
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n",
-    )
-    .unwrap();
+    write_tetrahedron(&meshes.join("a_tri.obj"));
     std::fs::write(meshes.join("b_nan.obj"), "v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     std::fs::write(meshes.join("c_empty.ply"), "").unwrap();
     let out = tmp.path().join("d");
@@ -226,4 +234,38 @@ fn shared_meshes_and_textures_render_into_shards() {
             assert!(!index["objects"].as_array().unwrap().is_empty());
         }
     }
+}
+
+#[test]
+fn a_gltf_whose_bin_is_shorter_than_its_views_is_skipped_and_render_names_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let meshes = tmp.path().join("meshes");
+    std::fs::create_dir_all(&meshes).unwrap();
+    write_tetrahedron(&meshes.join("a_tri.obj"));
+    // 36 bytes of positions; the texture's bufferView (bytes 36..100) lies past the 40-byte .bin,
+    // whose byteLength says 40: the gltf crate's image import panicked on it.
+    let bytes: Vec<u8> = [0f32, 0., 0., 1., 0., 0., 0., 1., 0., 0.].iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(meshes.join("b_short.bin"), bytes).unwrap();
+    let gltf = r#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],
+        "meshes":[{"primitives":[{"attributes":{"POSITION":0},"material":0}]}],
+        "materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],
+        "textures":[{"source":0}],"images":[{"bufferView":1,"mimeType":"image/png"}],
+        "accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}],
+        "bufferViews":[{"buffer":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":64}],
+        "buffers":[{"byteLength":40,"uri":"b_short.bin"}]}"#;
+    let bad = meshes.join("b_short.gltf");
+    std::fs::write(&bad, gltf).unwrap();
+    let out = tmp.path().join("d");
+    let text =
+        ok(generate(&out, &["--meshes", meshes.to_str().unwrap(), "--objects", "2", "--views", "1"]).output().unwrap());
+    assert!(text.contains("1 objects, 1 views") && text.contains("1 failures"), "{text}");
+    assert!(text.contains("b_short.gltf: mesh") && text.contains("bufferView 1"), "{text}");
+    let cam = tmp.path().join("camera.json");
+    write_camera(&cam);
+    let mut cmd = bin();
+    cmd.args(["render", "--mesh"]).arg(&bad).arg("--camera").arg(&cam).arg("--out").arg(tmp.path().join("r"));
+    let out = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("b_short.gltf") && err.contains("overruns buffer 0"), "{err}");
 }

@@ -1,6 +1,9 @@
 //! glTF 2.0 / GLB loading with the `gltf` crate: every triangle-list primitive of every node of the
 //! default scene with node transforms applied, TEXCOORD_0, and the base colour factor and texture.
-//! Files that require an extension (Draco, meshopt, KTX2, …) are rejected, naming it.
+//! Files that require an extension (Draco, meshopt, KTX2, …) are rejected, naming it, and so are
+//! byte ranges outside their buffers and attributes of types glTF does not allow ([`check`]).
+
+mod check;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -37,6 +40,7 @@ pub fn load_gltf(path: &Path) -> Result<TriMesh, MeshError> {
     }
     let document = Document::from_json(document.into_json()).map_err(|e| malformed(e.to_string()))?;
     let buffers = ::gltf::import_buffers(&document, path.parent(), blob).map_err(|e| malformed(e.to_string()))?;
+    check::check_ranges(&document, &buffers).map_err(malformed)?;
     let images = ::gltf::import_images(&document, path.parent(), &buffers).unwrap_or_else(|e| {
         tracing::warn!("{}: images not loaded ({e}); materials left untextured", path.display());
         Vec::new()
@@ -72,6 +76,8 @@ fn visit(ctx: &Ctx, node: Node, parent: Mat4, depth: usize, out: &mut TriMesh) -
             );
             continue;
         }
+        check::check_primitive(&primitive)
+            .map_err(|e| format!("node {} primitive {}: {e}", node.index(), primitive.index()))?;
         let slot = primitive.material().index().map_or(ctx.default_slot, |i| i as u32);
         match primitive_mesh(&primitive, ctx.buffers, world_from_node, slot) {
             Some(m) => out.append(m),
