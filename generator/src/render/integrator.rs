@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use super::accel::Hit;
 use super::film::{Pixel, develop};
 use super::light::{Light, LightSet};
+use super::raster::{Raster, TILE_H};
 use super::sampler::PixelSampler;
 use super::scene::{Object, Shading};
 
@@ -41,7 +42,18 @@ pub fn render(object: &Object, camera: &Camera, lights: &[Light], settings: &Ren
     render_counted(object, camera, lights, settings, seed).0
 }
 
-/// [`render`], also returning the number of rays traced (camera, shadow and bounce rays).
+/// How the pixel centres' visibility (depth, mask and the 1-spp colour's first hit) is found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Primary {
+    /// Rasterised ([`Raster`]): the hits the centre rays would find, without tracing them. Views
+    /// whose object reaches behind the camera are traced.
+    Raster,
+    /// One traced camera ray per pixel centre (the reference).
+    Trace,
+}
+
+/// [`render`], also returning the number of rays: camera samples (rasterised or traced), shadow and
+/// bounce rays. Primary visibility is rasterised without bounces and traced with them.
 pub fn render_counted(
     object: &Object,
     camera: &Camera,
@@ -49,25 +61,51 @@ pub fn render_counted(
     settings: &RenderSettings,
     seed: u64,
 ) -> (View, u64) {
+    let primary = if settings.bounces == 0 { Primary::Raster } else { Primary::Trace };
+    render_with(object, camera, lights, settings, seed, primary)
+}
+
+/// [`render_counted`] with the primary visibility chosen.
+pub fn render_with(
+    object: &Object,
+    camera: &Camera,
+    lights: &[Light],
+    settings: &RenderSettings,
+    seed: u64,
+    primary: Primary,
+) -> (View, u64) {
     let k = camera.intrinsics;
-    let (w, h) = (k.width as usize, k.height as usize);
+    let w = k.width as usize;
     let light_set = LightSet::new(lights, &camera.camera_from_object);
     let object_from_camera = camera.camera_from_object.inverse();
     let origin = object_from_camera.translation;
-    let [x0, y0, x1, y1] = object.screen_bounds(camera);
-    let mut pixels = vec![Pixel::default(); w * h];
+    let rect = object.screen_bounds(camera);
+    let [x0, y0, x1, y1] = rect;
+    let raster = if primary == Primary::Raster { Raster::new(&object.mesh, camera, rect) } else { None };
+    let mut pixels = vec![Pixel::default(); w * k.height as usize];
     let ray_at = |p: Vec2| CameraRay { origin, dir: object_from_camera.vector(k.ray_direction(p)) };
-    let rays = pixels
-        .par_chunks_mut(w)
+    let rays = pixels[y0 * w..y1 * w]
+        .par_chunks_mut(w * TILE_H)
         .enumerate()
-        .skip(y0)
-        .take(y1.saturating_sub(y0))
-        .map(|(y, row)| {
-            let mut rays = 0;
-            for (x, px) in row.iter_mut().enumerate().take(x1).skip(x0) {
+        .map(|(band, rows)| {
+            let (top, width) = (y0 + band * TILE_H, x1 - x0);
+            let mut hits = vec![None; rows.len() / w * width];
+            let mut rays = hits.len() as u64;
+            match &raster {
+                Some(raster) => raster.band(band, &mut hits),
+                None => {
+                    for (i, hit) in hits.iter_mut().enumerate() {
+                        let ray = ray_at(Vec2::new((x0 + i % width) as f32, (top + i / width) as f32) + 0.5);
+                        *hit = object.accel.intersect(ray.origin, ray.dir, 0.0, f32::INFINITY);
+                    }
+                }
+            }
+            for (i, &hit) in hits.iter().enumerate() {
+                let (x, y) = (x0 + i % width, top + i / width);
                 let corner = Vec2::new(x as f32, y as f32);
                 let index = (y * w + x) as u64;
-                *px = shade_pixel(object, &light_set, settings, (seed, index), corner, &ray_at, &mut rays);
+                rows[(y - top) * w + x] =
+                    shade_pixel(object, &light_set, settings, (seed, index), corner, hit, &ray_at, &mut rays);
             }
             rays
         })
@@ -75,25 +113,24 @@ pub fn render_counted(
     (develop(&pixels, *camera), rays)
 }
 
-/// Depth and mask from the centre ray; colour averaged over `spp` jittered samples (centre if 1).
+/// Depth and mask from the centre hit; colour averaged over `spp` jittered samples (centre if 1).
+#[allow(clippy::too_many_arguments)]
 fn shade_pixel(
     object: &Object,
     lights: &LightSet,
     settings: &RenderSettings,
     (seed, index): (u64, u64),
     corner: Vec2,
+    hit: Option<Hit>,
     ray_at: &impl Fn(Vec2) -> CameraRay,
     rays: &mut u64,
 ) -> Pixel {
-    let centre = ray_at(corner + 0.5);
-    *rays += 1;
-    let hit = object.accel.intersect(centre.origin, centre.dir, 0.0, f32::INFINITY);
     let mut pixel = Pixel { depth: hit.map_or(0.0, |h| h.t), hit: hit.is_some(), color: Vec3::ZERO };
     for s in 0..settings.spp {
         let mut sampler = PixelSampler::new(seed, index, s as u64);
-        // One sample: the centre ray's hit is reused; more: jittered rays over the pixel.
+        // One sample: the centre hit is reused; more: jittered rays over the pixel.
         let (dir, first) = if settings.spp == 1 {
-            (centre.dir, hit)
+            (ray_at(corner + 0.5).dir, hit)
         } else {
             let ray = ray_at(corner + sampler.get_2d());
             *rays += 1;

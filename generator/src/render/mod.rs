@@ -6,13 +6,16 @@ pub mod film;
 pub mod integrator;
 pub mod light;
 pub mod material;
+pub mod raster;
 pub mod sampler;
 pub mod scene;
 
-pub use integrator::{RenderSettings, render, render_counted};
+pub use integrator::{Primary, RenderSettings, render, render_counted, render_with};
 pub use light::Light;
 pub use material::{BaseColor, Material};
 pub use scene::Object;
 
+#[cfg(test)]
+mod raster_tests;
 #[cfg(test)]
 mod tests;

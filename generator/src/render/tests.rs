@@ -8,7 +8,7 @@ use super::*;
 use crate::mesh::TriMesh;
 
 /// Unit-radius icosphere with `levels` subdivisions (vertices on the sphere).
-fn icosphere(levels: u32) -> TriMesh {
+pub(super) fn icosphere(levels: u32) -> TriMesh {
     let t = (1.0 + 5f32.sqrt()) / 2.0;
     let mut p: Vec<Vec3> = [
         [-1., t, 0.],
@@ -69,7 +69,7 @@ fn icosphere(levels: u32) -> TriMesh {
 }
 
 /// Axis-aligned cube [-h, h]³, 12 triangles.
-fn cube(h: f32) -> TriMesh {
+pub(super) fn cube(h: f32) -> TriMesh {
     let positions = (0..8)
         .map(|i| {
             Vec3::new(if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h })
