@@ -82,3 +82,63 @@ fn config_errors_name_the_file_and_the_section() {
     assert!(!out.status.success());
     assert!(err.contains("bad.toml") && err.contains("trainer"), "{err}");
 }
+
+#[test]
+fn dry_run_checks_every_shipped_config_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    // 32 views: as many as the paper configs sample (16 + 16, 8 + 24).
+    let generate = ["generate", "--config", "configs/smoke.toml", "--objects", "2", "--views", "32", "--out"];
+    ok(bin().args(generate).arg(&data).output().unwrap());
+    let before: Vec<_> = std::fs::read_dir(&data).unwrap().map(|e| e.unwrap().path()).collect();
+    for (config, parameters) in [
+        ("configs/paper-128.toml", "72,565,826 parameters"),
+        ("configs/original-256.toml", " parameters"),
+        ("configs/cpu-small.toml", "77,698 parameters"),
+        ("configs/smoke.toml", " parameters"),
+    ] {
+        let text = ok(bin().args(["train", "--dry-run", "--config", config, "--data"]).arg(&data).output().unwrap());
+        assert!(text.contains(parameters), "{config}: {text}");
+        for line in ["step: ", "memory per worker", "2 objects (2 for training), 64 views", "nothing trained"] {
+            assert!(text.contains(line), "{config}: no {line:?} in {text}");
+        }
+    }
+    let paper = ok(bin()
+        .args(["train", "--dry-run", "--config", "configs/paper-128.toml", "--data"])
+        .arg(&data)
+        .output()
+        .unwrap());
+    assert!(paper.contains("20 objects x (16 + 16) views = 640 views"), "{paper}");
+    let after: Vec<_> = std::fs::read_dir(&data).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(before, after, "the dry run wrote into the data folder");
+
+    // Too few views for the config is found before any training.
+    let few = tmp.path().join("few");
+    ok(bin()
+        .args(["generate", "--config", "configs/smoke.toml", "--objects", "1", "--views", "8", "--out"])
+        .arg(&few)
+        .output()
+        .unwrap());
+    let out =
+        bin().args(["train", "--dry-run", "--config", "configs/paper-128.toml", "--data"]).arg(&few).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("32"), "{err}");
+}
+
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn a_build_without_mpi_refuses_to_be_one_of_several_processes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    for var in ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "SLURM_STEP_NUM_TASKS"] {
+        let out = bin()
+            .env(var, "2")
+            .args(["train", "--config", "configs/smoke.toml", "--data", "nowhere", "--out"])
+            .arg(&run)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("--features mpi"), "{var}: {err}");
+        assert!(!run.exists(), "{var}: the refused run wrote {}", run.display());
+    }
+}

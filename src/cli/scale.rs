@@ -52,6 +52,23 @@ mod tests {
     }
 
     #[test]
+    fn the_paper_configs_are_their_presets_in_every_section() {
+        use latentfusion_trainer::config::LatentFusionConfig;
+        use latentfusion_trainer::train::TrainConfig;
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        for (file, model, train) in [
+            ("paper-128.toml", LatentFusionConfig::paper_128(), TrainConfig::paper()),
+            ("original-256.toml", LatentFusionConfig::original_256(), TrainConfig::default()),
+        ] {
+            let path = root.join(file);
+            let run = RunConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(run.model, model, "{file} [model]");
+            assert_eq!(run.train, train, "{file} [train]");
+            assert_eq!(PoseConfig::load(&path).unwrap(), PoseConfig::default(), "{file} [pose]");
+        }
+    }
+
+    #[test]
     fn a_key_in_another_stages_section_is_an_error_for_every_command() {
         let smoke = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/smoke.toml")).unwrap();
         check_text(&smoke).expect("smoke.toml is valid");

@@ -1,5 +1,7 @@
 //! `latentfusion train`: trains the reconstruction network from a config's `[model]` and `[train]`
-//! sections on generator shards; Ctrl-C stops after the current step with a checkpoint.
+//! sections on generator shards; Ctrl-C (or SIGTERM, as a scheduler's pre-emption sends) stops
+//! after the current step with a checkpoint. Under `mpirun` / `srun` (cargo feature `mpi`) every
+//! process is one rank of the same run.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -7,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::Args;
-use latentfusion_trainer::train::{RunConfig, RunOptions, train};
+use latentfusion_trainer::train::{DryRun, ProcessGroup, RunConfig, RunOptions, dry_run, from_environment, train_in};
 
 /// Flags override the config file's values.
 #[derive(Args, Debug)]
@@ -19,44 +21,49 @@ pub struct TrainArgs {
     #[arg(long)]
     data: PathBuf,
     /// Run directory: config.json, metrics.jsonl, loss.png, images/, checkpoint/, model.safetensors.
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required_unless_present = "dry_run")]
+    out: Option<PathBuf>,
     /// Continue from the run directory's last checkpoint (starts fresh if it has none).
     #[arg(long)]
     resume: bool,
-    /// Data-parallel workers (threads on the CPU; GPUs with the `cuda` feature).
+    /// Data-parallel workers per process (threads on the CPU; GPUs with the `cuda` feature).
     #[arg(long)]
     workers: Option<usize>,
     /// Total optimizer steps of the run.
     #[arg(long)]
     steps: Option<u64>,
+    /// Check the config and the data, build the network and print what a step needs; train nothing.
+    #[arg(long)]
+    dry_run: bool,
 }
 
-/// Runs training and prints where the run stands.
+/// Runs training (or the dry run) and prints where the run stands.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     super::scale::check(&args.config)?;
     let mut config = RunConfig::load(&args.config)?;
     config.train.workers = args.workers.unwrap_or(config.train.workers);
     config.train.steps = args.steps.unwrap_or(config.train.steps);
     config.validate(&args.config)?;
+    let group = from_environment()?;
+    let out = args.out.clone().unwrap_or_default();
     let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::Relaxed) {
-            std::process::exit(130);
-        }
-        eprintln!("stopping after this step (Ctrl-C again to quit without a checkpoint)");
-    })
-    .context("installing the Ctrl-C handler")?;
-    let options = RunOptions {
-        config,
-        data: args.data,
-        out: args.out.clone(),
-        resume: args.resume,
-        progress: super::show_progress(),
-        stop,
+    let options =
+        RunOptions { config, data: args.data, out, resume: args.resume, progress: super::show_progress(), stop };
+    if args.dry_run {
+        let report =
+            dry_run(&options, group.size()).with_context(|| format!("dry run of {}", args.config.display()))?;
+        print_dry_run(&args.config, &options, &report);
+        return Ok(());
+    }
+    install_stop_handler(&options.stop)?;
+    let summary = match train_in(&options, group.as_ref()) {
+        Ok(summary) => summary,
+        Err(e) if group.size() > 1 => abort_job(group.as_ref(), &anyhow::Error::new(e)),
+        Err(e) => return Err(e).with_context(|| format!("training into {}", options.out.display())),
     };
-    let summary = train(&options).with_context(|| format!("training into {}", args.out.display()))?;
+    if group.rank() > 0 {
+        return Ok(());
+    }
     let loss = summary.last_loss.map_or("-".into(), |l| format!("{l:.5}"));
     let how = if summary.interrupted { "interrupted" } else { "done" };
     println!(
@@ -64,7 +71,95 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         summary.start_step,
         summary.step,
         options.config.train.steps,
-        args.out.display()
+        options.out.display()
     );
     Ok(())
+}
+
+/// Ctrl-C, SIGTERM and SIGHUP set the stop flag (every rank stops at the same step, the one where
+/// any rank saw it); a second one quits at once.
+fn install_stop_handler(stop: &Arc<AtomicBool>) -> anyhow::Result<()> {
+    let flag = Arc::clone(stop);
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+        eprintln!("stopping after this step (Ctrl-C again to quit without a checkpoint)");
+    })
+    .context("installing the Ctrl-C handler")
+}
+
+/// An error on one rank of several ends the whole job, so that no rank waits in a collective.
+fn abort_job(group: &dyn ProcessGroup, error: &anyhow::Error) -> ! {
+    eprintln!("error: rank {} of {}: {}", group.rank(), group.size(), crate::report(error));
+    group.abort(1)
+}
+
+fn print_dry_run(config: &std::path::Path, options: &RunOptions, r: &DryRun) {
+    let train = &options.config.train;
+    println!("config {}: [model] and [train] valid", config.display());
+    println!("network: {} parameters", thousands(r.parameters as u64));
+    println!(
+        "step: {} objects x ({} + {}) views = {} views, over {} process(es) x {} worker(s), {} accumulation group(s)",
+        train.batch_objects,
+        train.input_views,
+        train.target_views,
+        thousands(r.views_per_step as u64),
+        r.processes,
+        r.workers,
+        train.accumulation
+    );
+    println!(
+        "memory per worker (estimate from the layer shapes): {} object(s) at once, activations {}, \
+         parameters + gradients + Adam {}, peak about {}",
+        r.memory.objects,
+        size(r.memory.activations),
+        size(r.memory.optimizer_state),
+        size(r.memory.peak())
+    );
+    println!(
+        "data {}: {} shard(s), {} objects ({} for training), {} views",
+        options.data.display(),
+        r.shards,
+        thousands(r.objects as u64),
+        thousands(r.training_objects as u64),
+        thousands(r.views as u64)
+    );
+    println!("dry run: nothing trained or written");
+}
+
+/// Bytes in GiB, or MiB below 1 GiB.
+fn size(bytes: u64) -> String {
+    let mib = bytes as f64 / f64::from(1u32 << 20);
+    if mib < 1024.0 { format!("{mib:.1} MiB") } else { format!("{:.2} GiB", mib / 1024.0) }
+}
+
+/// `72565826` → `72,565,826`.
+fn thousands(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn thousands_are_separated() {
+        assert_eq!(super::thousands(72_565_826), "72,565,826");
+        assert_eq!(super::thousands(999), "999");
+        assert_eq!(super::thousands(1000), "1,000");
+        assert_eq!(super::thousands(0), "0");
+    }
+
+    #[test]
+    fn sizes_switch_to_gib_at_one_gib() {
+        assert_eq!(super::size(3 << 20), "3.0 MiB");
+        assert_eq!(super::size(5 << 29), "2.50 GiB");
+    }
 }

@@ -14,6 +14,9 @@ pub fn bin() -> Command {
         }
     }
     c.env_remove("SLURM_ARRAY_TASK_MIN");
+    for var in latentfusion_trainer::train::WORLD_SIZE_VARS {
+        c.env_remove(var);
+    }
     c.env_remove("LATENTFUSION_MODEL");
     c
 }

@@ -5,7 +5,7 @@
 //! on the targets (paper §3.4), backward, Adam (paper §4: lr 1e-3, β (0.9, 0.999)).
 //!
 //! Run: `bash scripts/setup_torch.sh && cargo bench -p latentfusion-trainer --bench train_step --
-//! [--config paper-128|cpu-small|smoke] [--threads 2] [--warmup 2] [--steps 5] [--objects 1]
+//! [--config paper-128|cpu-small|smoke|PATH.toml] [--threads 2] [--warmup 2] [--steps 5] [--objects 1]
 //! [--views-in 2] [--views-out 2] [--seed 0] [--profile] [--parity] [--no-torch]`. The PyTorch side
 //! is skipped with a message when its venv is missing (TORCH_PYTHON: another interpreter).
 //!
@@ -30,8 +30,8 @@ use latentfusion_trainer::config::LatentFusionConfig;
 use latentfusion_trainer::data::{Batch, BatchTensors, ViewArrays};
 use latentfusion_trainer::latentfusion::LatentFusion;
 use latentfusion_trainer::train::{
-    DepthLoss, LossConfig, Objective, TrainConfig, adam, batch_gradients, export_safetensors, forward_losses,
-    init_model, view_losses,
+    DepthLoss, LossConfig, Objective, RunConfig, TrainConfig, adam, batch_gradients, export_safetensors,
+    forward_losses, init_model, view_losses,
 };
 use latentfusion_trainer::transform::{camera_to_object, object_to_camera};
 use rand::Rng as _;
@@ -59,7 +59,7 @@ const DATA_STREAM: u64 = 3;
 /// Relative difference allowed between the two sides' first-step losses with `--parity`.
 const PARITY_TOLERANCE: f64 = 1e-4;
 
-const USAGE: &str = "usage: train_step [--config paper-128|cpu-small|smoke] [--threads N] [--warmup N] \
+const USAGE: &str = "usage: train_step [--config paper-128|cpu-small|smoke|PATH] [--threads N] [--warmup N] \
                      [--steps N] [--objects N] [--views-in N] [--views-out N] [--seed N] [--profile] \
                      [--parity] [--no-torch]";
 
@@ -206,13 +206,11 @@ fn parse_args() -> Result<Args, String> {
     Ok(args)
 }
 
+/// The `[model]` section of `configs/NAME.toml` (the file a user edits), or of the file at `name`.
 fn preset(name: &str) -> Result<LatentFusionConfig, String> {
-    match name {
-        "paper-128" => Ok(LatentFusionConfig::paper_128()),
-        "cpu-small" => Ok(LatentFusionConfig::cpu_small()),
-        "smoke" => Ok(LatentFusionConfig::smoke()),
-        other => Err(format!("--config {other}: expected paper-128, cpu-small or smoke")),
-    }
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs").join(format!("{name}.toml"));
+    let path = if shipped.is_file() { shipped } else { PathBuf::from(name) };
+    RunConfig::load(&path).map(|c| c.model).map_err(|e| format!("--config {name}: {e}"))
 }
 
 // ------------------------------------------------------------------------------------------ parent
@@ -558,6 +556,7 @@ fn load_batch(spec_path: &Path, spec: &Spec) -> Result<Batch, String> {
     let target = views(spec.views_out, &spec.cameras.target, target_color, take("target_mask")?, take("target_depth")?);
     Ok(Batch {
         objects: spec.objects,
+        global_objects: spec.objects,
         keys: vec!["bench".into(); spec.objects],
         orientation: Quat::IDENTITY,
         input_clean: input.clone(),

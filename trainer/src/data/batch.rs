@@ -39,6 +39,9 @@ pub struct ViewArrays {
 pub struct Batch {
     /// B.
     pub objects: usize,
+    /// Objects of the step's whole batch that this one is a share of (B unless a process or a
+    /// worker holds only its share): each object's loss is weighted by 1 / this.
+    pub global_objects: usize,
     /// The objects' keys.
     pub keys: Vec<String>,
     /// The batch's canonical orientation Q (identity when off).
@@ -139,6 +142,7 @@ impl Batch {
         };
         Batch {
             objects: samples.len(),
+            global_objects: samples.len(),
             keys: samples.iter().map(|s| s.key.clone()).collect(),
             orientation,
             input: stack(|s| &s.input),

@@ -4,6 +4,7 @@
 //! (seed, k): its objects are positions k·B .. (k+1)·B of an endless sequence of per-epoch
 //! permutations, its sample streams and canonical rotation are derived from (seed, k).
 
+use std::ops::Range;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
@@ -34,17 +35,40 @@ pub struct DataCursor {
 
 type Delivery = Result<Batch, DataError>;
 
+/// Which objects of every global batch a process decodes: positions `range` of `of` (data
+/// parallelism across processes, each rank its own share of the same global sequence).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Share {
+    /// Objects of the global batch.
+    pub of: usize,
+    /// This process's positions in it.
+    pub range: Range<usize>,
+}
+
+impl Share {
+    /// The whole batch of `objects`.
+    pub fn whole(objects: usize) -> Share {
+        Share { of: objects, range: 0..objects }
+    }
+}
+
 /// Builds batch `k` of a run with this seed: `batch_objects` objects, decoded and preprocessed.
 /// The loader's workers call this; it is a pure function of its arguments.
 pub fn build_batch(dataset: &ShardDataset, batch_objects: usize, seed: u64, k: u64) -> Delivery {
+    build_share(dataset, &Share::whole(batch_objects), seed, k)
+}
+
+/// The objects `share.range` of batch `k` (of `share.of` objects): exactly those objects of
+/// [`build_batch`]'s batch, with `global_objects = share.of`.
+pub fn build_share(dataset: &ShardDataset, share: &Share, seed: u64, k: u64) -> Delivery {
     if dataset.is_empty() {
         return Err(DataError::Config { field: "dataset", reason: "no objects to load".into() });
     }
     let n = dataset.len() as u64;
-    let first = k * batch_objects as u64;
+    let first = k * share.of as u64;
     let mut order = (u64::MAX, Vec::new());
-    let mut samples = Vec::with_capacity(batch_objects);
-    for j in 0..batch_objects as u64 {
+    let mut samples = Vec::with_capacity(share.range.len());
+    for j in share.range.start as u64..share.range.end as u64 {
         let (e, pos) = ((first + j) / n, ((first + j) % n) as usize);
         if order.0 != e {
             order = (e, epoch_order(dataset.len(), seed, e));
@@ -57,7 +81,7 @@ pub fn build_batch(dataset: &ShardDataset, batch_objects: usize, seed: u64, k: u
     } else {
         Quat::IDENTITY
     };
-    Ok(Batch::collate(&samples, config.size as usize, orientation))
+    Ok(Batch { global_objects: share.of, ..Batch::collate(&samples, config.size as usize, orientation) })
 }
 
 /// The object order of epoch `e`: a seeded permutation of 0..n.
@@ -70,7 +94,7 @@ fn epoch_order(n: usize, seed: u64, e: u64) -> Vec<usize> {
 /// Worker threads with an ordered, bounded prefetch queue. Dropping it stops and joins the workers.
 pub struct Loader {
     dataset: Arc<ShardDataset>,
-    batch_objects: usize,
+    share: Share,
     workers: usize,
     prefetch: usize,
     seed: u64,
@@ -93,16 +117,29 @@ impl Loader {
         prefetch: usize,
         seed: u64,
     ) -> Result<Loader, DataError> {
-        if dataset.is_empty() || batch_objects == 0 || workers == 0 {
+        Self::with_share(dataset, Share::whole(batch_objects), workers, prefetch, seed)
+    }
+
+    /// As [`Loader::new`], but each batch holds only the objects `share.range` of the global batch.
+    pub fn with_share(
+        dataset: Arc<ShardDataset>,
+        share: Share,
+        workers: usize,
+        prefetch: usize,
+        seed: u64,
+    ) -> Result<Loader, DataError> {
+        if dataset.is_empty() || share.range.is_empty() || share.range.end > share.of || workers == 0 {
             let reason = format!(
-                "{} objects, batch_objects {batch_objects}, workers {workers}: all must be positive",
-                dataset.len()
+                "{} objects, share {:?} of {} objects, workers {workers}: all must be positive",
+                dataset.len(),
+                share.range,
+                share.of
             );
             return Err(DataError::Config { field: "loader", reason });
         }
         let mut loader = Loader {
             dataset,
-            batch_objects,
+            share,
             workers,
             prefetch,
             seed,
@@ -154,7 +191,7 @@ impl Loader {
             let (tx, rx) = sync_channel(capacity);
             let job = Job {
                 dataset: Arc::clone(&self.dataset),
-                batch_objects: self.batch_objects,
+                share: self.share.clone(),
                 seed: self.seed,
                 first: start + w as u64,
                 stride: self.workers as u64,
@@ -185,7 +222,7 @@ impl Drop for Loader {
 /// One worker's share: batches first, first + stride, ...
 struct Job {
     dataset: Arc<ShardDataset>,
-    batch_objects: usize,
+    share: Share,
     seed: u64,
     first: u64,
     stride: u64,
@@ -196,7 +233,7 @@ impl Job {
     fn run(self, tx: SyncSender<Delivery>) {
         let mut k = self.first;
         while !self.stop.load(Ordering::Relaxed) {
-            let batch = build_batch(&self.dataset, self.batch_objects, self.seed, k);
+            let batch = build_share(&self.dataset, &self.share, self.seed, k);
             if tx.send(batch).is_err() {
                 return;
             }
@@ -247,6 +284,27 @@ mod tests {
         assert_ne!(one[0].orientation, one[1].orientation);
         let other_seed = run(&mut Loader::new(ds, 4, 2, 2, 12).unwrap(), 1);
         assert_ne!(one[0], other_seed[0]);
+    }
+
+    #[test]
+    fn shares_are_the_objects_of_the_whole_batch() {
+        let dir = tempfile::tempdir().unwrap();
+        let ds = dataset(dir.path());
+        let whole = run(&mut Loader::new(Arc::clone(&ds), 3, 1, 2, 7).unwrap(), 4);
+        let shares = [0..2, 2..3].map(|range| {
+            let share = Share { of: 3, range };
+            run(&mut Loader::with_share(Arc::clone(&ds), share, 2, 2, 7).unwrap(), 4)
+        });
+        for (k, batch) in whole.iter().enumerate() {
+            let (a, b) = (&shares[0][k], &shares[1][k]);
+            assert_eq!((a.objects, b.objects, a.global_objects, batch.global_objects), (2, 1, 3, 3));
+            assert_eq!([&a.keys[..], &b.keys[..]].concat(), batch.keys, "batch {k}");
+            assert_eq!(a.orientation, batch.orientation);
+            assert_eq!([&a.input.color[..], &b.input.color[..]].concat(), batch.input.color, "batch {k}");
+            assert_eq!(b.target.depth, batch.target.depth[2 * batch.target.depth.len() / 3..], "batch {k}");
+        }
+        let bad = Loader::with_share(ds, Share { of: 2, range: 1..3 }, 1, 1, 7);
+        assert!(matches!(bad, Err(DataError::Config { .. })));
     }
 
     #[test]

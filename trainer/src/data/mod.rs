@@ -28,7 +28,7 @@ pub use crop::{
     CropError, CroppedView, DEPTH_EPS, DEPTH_RADIUS, NetView, ViewCamera, masked_depth, normalize_depth, zoom,
 };
 pub use dataset::{Holdout, Sample, ShardDataset, load_cropped_view};
-pub use loader::{DataCursor, Loader, build_batch};
+pub use loader::{DataCursor, Loader, Share, build_batch, build_share};
 pub use masks::MaskNoise;
 pub use planar::{Filter, Planar, resample};
 

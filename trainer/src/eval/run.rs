@@ -47,7 +47,7 @@ pub fn eval_recon(options: &EvalOptions) -> Result<Report, EvalError> {
     if options.ref_views == 0 {
         return Err(EvalError::Options("--ref-views must be at least 1".into()));
     }
-    let device = worker_devices(1).swap_remove(0);
+    let device = worker_devices(1, 0).swap_remove(0);
     let loaded = load_model(&options.checkpoint, options.config.as_deref(), &device)?;
     let source = ObjectSource::open(&options.data)?;
     let count = options.objects.unwrap_or(usize::MAX).min(source.len());

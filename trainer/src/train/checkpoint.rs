@@ -43,6 +43,11 @@ impl Checkpoints {
         Checkpoints { dir: run_dir.join("checkpoint"), keep_last: keep_last.max(1) }
     }
 
+    /// The run directory holding the checkpoint folder.
+    pub fn run_dir(&self) -> &Path {
+        self.dir.parent().expect("the checkpoint folder is inside the run directory")
+    }
+
     /// `model-{step}.bpk`.
     pub fn model_path(&self, step: u64) -> PathBuf {
         self.dir.join(format!("model-{step}.bpk"))

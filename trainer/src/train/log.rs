@@ -36,21 +36,28 @@ pub struct StepMetrics {
     pub views_per_s: f64,
     /// Seconds spent waiting for the loader.
     pub data_wait_s: f64,
+    /// Seconds of the gradient exchange between processes (0 for one process).
+    #[serde(default)]
+    pub allreduce_s: f64,
     /// Wall seconds of the whole step.
     pub step_s: f64,
 }
 
+/// Where a step's wall time went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTiming {
+    /// Waiting for the loader.
+    pub data_wait_s: f64,
+    /// The gradient exchange between processes.
+    pub allreduce_s: f64,
+    /// The whole step.
+    pub step_s: f64,
+}
+
 impl StepMetrics {
-    /// The metrics of a step from its loss terms.
-    pub fn new(
-        step: u64,
-        terms: &LossTerms,
-        lr: f64,
-        grad_norm: f64,
-        views: usize,
-        data_wait_s: f64,
-        step_s: f64,
-    ) -> Self {
+    /// The metrics of a step from its loss terms; `views` counts the global batch's views.
+    pub fn new(step: u64, terms: &LossTerms, lr: f64, grad_norm: f64, views: usize, timing: StepTiming) -> Self {
+        let StepTiming { data_wait_s, allreduce_s, step_s } = timing;
         StepMetrics {
             step,
             loss: terms.total,
@@ -62,6 +69,7 @@ impl StepMetrics {
             grad_norm,
             views_per_s: views as f64 / step_s.max(1e-9),
             data_wait_s,
+            allreduce_s,
             step_s,
         }
     }
@@ -130,7 +138,7 @@ mod tests {
 
     fn metrics(step: u64) -> StepMetrics {
         let terms = LossTerms { total: step as f64, depth: 1.0, mask: 2.0, ..LossTerms::default() };
-        StepMetrics::new(step, &terms, 1e-3, 0.5, 8, 0.0, 0.25)
+        StepMetrics::new(step, &terms, 1e-3, 0.5, 8, StepTiming { step_s: 0.25, ..StepTiming::default() })
     }
 
     #[test]
@@ -147,5 +155,14 @@ mod tests {
         assert_eq!(back, [metrics(1), metrics(2), metrics(3)]);
         assert_eq!(back[0].views_per_s, 32.0);
         assert!(!std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap().contains("input_depth"));
+    }
+
+    #[test]
+    fn lines_of_older_runs_without_allreduce_s_still_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let line = serde_json::to_string(&metrics(1)).unwrap().replace(",\"allreduce_s\":0.0", "");
+        assert!(!line.contains("allreduce_s"), "{line}");
+        std::fs::write(dir.path().join("metrics.jsonl"), format!("{line}\n")).unwrap();
+        assert_eq!(MetricsLog::open(dir.path(), 5).unwrap().losses, [(1, 1.0)]);
     }
 }

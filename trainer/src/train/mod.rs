@@ -8,12 +8,18 @@
 
 mod checkpoint;
 mod config;
+mod dry_run;
+mod exchange;
 mod export;
 #[cfg(test)]
 mod fixtures;
+mod group;
 mod images;
 mod log;
 mod losses;
+mod memory;
+#[cfg(feature = "mpi")]
+mod mpi;
 mod optim;
 mod parallel;
 mod plot;
@@ -23,14 +29,18 @@ use std::path::PathBuf;
 
 pub use checkpoint::{Checkpoints, TrainState};
 pub use config::{ConfigFileError, DepthLoss, LossConfig, RunConfig, TrainConfig};
+pub use dry_run::{DryRun, dry_run};
+pub use exchange::{Exchanged, all_reduce_grads, exchange, flat_weights, replicas_agree};
 pub use export::export_safetensors;
+pub use group::{ProcessGroup, Single, WORLD_SIZE_VARS, fingerprint, from_environment, launcher_world_size};
 pub use images::{GridImages, prediction_grid};
-pub use log::{MetricsLog, StepMetrics, read_metrics};
+pub use log::{MetricsLog, StepMetrics, StepTiming, read_metrics};
 pub use losses::{ViewLosses, depth_hard_pixel, depth_l1, hard_pixel_k, mask_bce, view_losses};
+pub use memory::{StepMemory, step_memory};
 pub use optim::{adam, clip_global_norm, global_norm, scale_grads};
 pub use parallel::{LossTerms, Objective, batch_gradients, forward_losses, partition, slice_batch, worker_devices};
 pub use plot::loss_plot;
-pub use run::{RunOptions, RunSummary, init_model, train};
+pub use run::{RunOptions, RunSummary, init_model, train, train_in};
 
 /// Why a training run stopped with an error; each variant names the file or step concerned.
 #[derive(Debug, thiserror::Error)]
@@ -89,6 +99,12 @@ pub enum TrainError {
         what: &'static str,
         /// The loss terms, printed.
         terms: String,
+    },
+    /// The processes of a multi-process run cannot work together (launcher, MPI, batch split).
+    #[error("multi-process training: {reason}")]
+    Group {
+        /// What is wrong.
+        reason: String,
     },
     /// The safetensors export failed.
     #[error("export {path}: {reason}")]

@@ -59,13 +59,13 @@ impl LossTerms {
 }
 
 /// The devices of `workers` data-parallel workers: the Flex CPU device W times, or with the
-/// `cuda` feature GPU 0..W.
-pub fn worker_devices(workers: usize) -> Vec<Device> {
+/// `cuda` feature GPUs `first..first + W` (a process's GPUs on its machine).
+pub fn worker_devices(workers: usize, first: usize) -> Vec<Device> {
     #[cfg(feature = "cuda")]
     let device = |i: usize| Device::cuda(i);
     #[cfg(not(feature = "cuda"))]
     let device = |_: usize| Device::flex();
-    (0..workers.max(1)).map(device).collect()
+    (first..first + workers.max(1)).map(device).collect()
 }
 
 /// Objects `range` of a view set.
@@ -92,6 +92,7 @@ fn slice_views(views: &ViewArrays, range: std::ops::Range<usize>) -> ViewArrays 
 pub fn slice_batch(batch: &Batch, range: std::ops::Range<usize>) -> Batch {
     Batch {
         objects: range.len(),
+        global_objects: batch.global_objects,
         keys: batch.keys[range.clone()].to_vec(),
         orientation: batch.orientation,
         input: slice_views(&batch.input, range.clone()),
@@ -177,9 +178,10 @@ fn share_gradients(
     (GradientsParams::from_grads(total.backward(), model), terms)
 }
 
-/// The full-batch gradients of `batch` and its loss terms, computed over `devices` (autodiff
-/// devices; the first is the main one, where `model` lives and the result is returned) in
-/// `accumulation` sequential groups.
+/// The gradients of `batch` and its loss terms, computed over `devices` (autodiff devices; the
+/// first is the main one, where `model` lives and the result is returned) in `accumulation`
+/// sequential groups. Each object's loss is weighted by 1 / `batch.global_objects`, so the shares
+/// of one global batch (on other processes) sum to the full-batch gradient.
 pub fn batch_gradients(
     model: &LatentFusion,
     batch: &Batch,
@@ -189,7 +191,7 @@ pub fn batch_gradients(
     step: u64,
 ) -> (GradientsParams, LossTerms) {
     let main = &devices[0];
-    let total = batch.objects as f64;
+    let total = batch.global_objects as f64;
     let mut accumulator = GradientsAccumulator::<LatentFusion>::new();
     let mut terms = LossTerms::default();
     for group in partition(batch.objects, accumulation) {

@@ -17,15 +17,17 @@ use latentfusion_core::fsutil::write_atomic;
 
 use super::TrainError;
 use super::checkpoint::{Checkpoints, TrainState};
-use super::config::RunConfig;
+use super::config::{RunConfig, TrainConfig};
+use super::exchange::{Exchanged, any_rank, exchange, replicas_agree};
 use super::export::export_safetensors;
+use super::group::{ProcessGroup, Single};
 use super::images::{GridImages, prediction_grid};
-use super::log::{MetricsLog, StepMetrics};
+use super::log::{MetricsLog, StepMetrics, StepTiming};
 use super::optim::{adam, clip_global_norm};
-use super::parallel::{Objective, batch_gradients, predict, slice_batch, worker_devices};
+use super::parallel::{Objective, batch_gradients, partition, predict, slice_batch, worker_devices};
 use super::plot::loss_plot;
 use crate::config::{ConfigError, LatentFusionConfig};
-use crate::data::{Batch, DataCursor, Holdout, Loader, ShardDataset};
+use crate::data::{Batch, DataCursor, Holdout, Loader, ShardDataset, Share};
 use crate::latentfusion::LatentFusion;
 
 /// What to run.
@@ -79,13 +81,24 @@ impl ModuleVisitor for Materialise {
     }
 }
 
-/// Runs (or resumes) training as configured.
+/// Runs (or resumes) training as configured, in one process.
 pub fn train(options: &RunOptions) -> Result<RunSummary, TrainError> {
+    train_in(options, &Single)
+}
+
+/// Runs (or resumes) training as one rank of `group`: every rank decodes and differentiates its
+/// share of each global batch, the ranks sum their gradients and loss terms, and every rank applies
+/// the same Adam step; rank 0 alone writes the run directory.
+pub fn train_in(options: &RunOptions, group: &dyn ProcessGroup) -> Result<RunSummary, TrainError> {
     let RunConfig { model: model_config, train: config } = &options.config;
+    let share = share_of(config, group.rank(), group.size())?;
+    let lead = group.rank() == 0;
     let dataset = open_dataset(options)?;
     let checkpoints = Checkpoints::new(&options.out, config.keep_last);
-    let resumed = prepare_run_dir(options, &checkpoints)?;
-    let bases = worker_devices(config.workers);
+    let resumed = check_run_dir(options, &checkpoints)?;
+    // Every rank has read the run directory before rank 0 writes to it.
+    group.barrier();
+    let bases = worker_devices(config.workers, group.local_rank() * config.workers);
     let devices: Vec<Device> = bases.iter().map(|d| d.clone().autodiff()).collect();
     let mut model = init_model(model_config, config.seed, &devices[0])?;
     let mut optim = adam(config);
@@ -95,28 +108,38 @@ pub fn train(options: &RunOptions) -> Result<RunSummary, TrainError> {
             model = checkpoints.load_model(model, saved.step)?;
             optim = checkpoints.load_optim(optim, saved.step)?;
             state = saved;
-            tracing::info!(step = state.step, "resumed");
+            tracing::info!(step = state.step, rank = group.rank(), "resumed");
         }
         // Checkpoint 0 holds the initial weights: any run can be replayed from it.
-        None => state = checkpoints.save(&model, &optim, &state)?,
+        None if lead => {
+            write_config(options)?;
+            state = checkpoints.save(&model, &optim, &state)?;
+        }
+        None => {}
     }
-    let mut loader =
-        Loader::new(Arc::new(dataset), config.batch_objects, config.data_workers, config.prefetch, config.seed)?;
+    let mut loader = Loader::with_share(Arc::new(dataset), share, config.data_workers, config.prefetch, config.seed)?;
     if state.cursor != DataCursor::default() {
         loader.seek(state.cursor);
     }
-    let mut metrics = MetricsLog::open(&options.out, state.step)?;
+    let mut metrics = lead.then(|| MetricsLog::open(&options.out, state.step)).transpose()?;
     let objective = Objective { loss: config.loss.clone(), input_depth: model_config.input_depth };
-    let bar = progress_bar(options.progress, config.steps, state.step);
-    let (start_step, mut saved_step) = (state.step, state.kept.last().copied());
+    let bar = progress_bar(options.progress && lead, config.steps, state.step);
+    // A fresh run starts at checkpoint 0, a resumed one at its checkpoint (the same on every rank).
+    let (start_step, mut saved_step) = (state.step, state.step);
     let mut last_loss = None;
+    let mut stopping = any_rank(options.stop.load(Ordering::Relaxed), group);
     let views = config.batch_objects * (config.input_views + config.target_views);
-    while state.step < config.steps && !options.stop.load(Ordering::Relaxed) {
+    while state.step < config.steps && !stopping {
         let began = Instant::now();
         let batch = loader.next_batch()?;
-        let data_wait = loader.take_wait_time().as_secs_f64();
+        let data_wait_s = loader.take_wait_time().as_secs_f64();
         let step = state.step + 1;
         let (grads, terms) = batch_gradients(&model, &batch, &devices, config.accumulation, &objective, state.step);
+        let exchanged = Instant::now();
+        let Exchanged { grads, terms, stop } =
+            exchange(&model, grads, terms, options.stop.load(Ordering::Relaxed), group);
+        let allreduce_s = if group.size() > 1 { exchanged.elapsed().as_secs_f64() } else { 0.0 };
+        stopping = stop;
         let non_finite = |what| TrainError::NonFinite { step, what, terms: format!("{terms:?}") };
         if !terms.is_finite() {
             return Err(non_finite("loss"));
@@ -128,8 +151,11 @@ pub fn train(options: &RunOptions) -> Result<RunSummary, TrainError> {
         let lr = config.lr_at(state.step);
         model = optim.step(lr, model, grads);
         (state.step, state.cursor) = (step, loader.cursor());
-        let line = StepMetrics::new(step, &terms, lr, grad_norm, views, data_wait, began.elapsed().as_secs_f64());
-        metrics.write(&line)?;
+        let timing = StepTiming { data_wait_s, allreduce_s, step_s: began.elapsed().as_secs_f64() };
+        let line = StepMetrics::new(step, &terms, lr, grad_norm, views, timing);
+        if let Some(metrics) = &mut metrics {
+            metrics.write(&line)?;
+        }
         last_loss = Some(terms.total);
         bar.inc(1);
         if step.is_multiple_of(config.log_every) {
@@ -139,26 +165,54 @@ pub fn train(options: &RunOptions) -> Result<RunSummary, TrainError> {
             ));
         }
         if step.is_multiple_of(config.checkpoint_every) {
-            state = save(&checkpoints, &model, &optim, &state, &metrics, &options.out)?;
-            saved_step = Some(step);
+            state = save(&checkpoints, &model, &optim, &state, metrics.as_ref(), group)?;
+            saved_step = step;
         }
-        if config.image_every > 0 && step.is_multiple_of(config.image_every) {
+        if lead && config.image_every > 0 && step.is_multiple_of(config.image_every) {
             write_grid(&model, &batch, &bases[0], &objective, &options.out, step)?;
         }
     }
     bar.finish_and_clear();
-    if saved_step != Some(state.step) {
-        save(&checkpoints, &model, &optim, &state, &metrics, &options.out)?;
+    if saved_step != state.step {
+        save(&checkpoints, &model, &optim, &state, metrics.as_ref(), group)?;
     }
-    export_safetensors(&model, &options.out.join("model.safetensors"))?;
+    if lead {
+        export_safetensors(&model, &options.out.join("model.safetensors"))?;
+    }
     let interrupted = state.step < config.steps;
     Ok(RunSummary { start_step, step: state.step, interrupted, last_loss })
 }
 
+/// Rank `rank`'s objects of every global batch of `ranks` processes: an equal share, so that a run
+/// can resume with another process count whenever that count divides `batch_objects`.
+pub(super) fn share_of(config: &TrainConfig, rank: usize, ranks: usize) -> Result<Share, TrainError> {
+    let objects = config.batch_objects;
+    let per_rank = objects / ranks;
+    if !objects.is_multiple_of(ranks) || per_rank < config.accumulation * config.workers {
+        return Err(TrainError::Group {
+            reason: format!(
+                "[train] batch_objects = {objects} cannot be shared equally by {ranks} processes with \
+                 accumulation × workers = {} each",
+                config.accumulation * config.workers
+            ),
+        });
+    }
+    Ok(Share { of: objects, range: partition(objects, ranks)[rank].clone() })
+}
+
 /// The training objects: the shards' objects minus the held-out fraction.
 fn open_dataset(options: &RunOptions) -> Result<ShardDataset, TrainError> {
+    training_part(open_all(options)?, &options.config.train)
+}
+
+/// Every object of the run's shards, with the run's preprocessing.
+pub(super) fn open_all(options: &RunOptions) -> Result<ShardDataset, TrainError> {
     let RunConfig { model, train } = &options.config;
-    let all = ShardDataset::open(&options.data)?.with_config(train.data_config(model))?;
+    Ok(ShardDataset::open(&options.data)?.with_config(train.data_config(model))?)
+}
+
+/// `all` without the held-out fraction.
+pub(super) fn training_part(all: ShardDataset, train: &TrainConfig) -> Result<ShardDataset, TrainError> {
     if train.holdout == 0.0 {
         return Ok(all);
     }
@@ -167,9 +221,9 @@ fn open_dataset(options: &RunOptions) -> Result<ShardDataset, TrainError> {
     Ok(training)
 }
 
-/// Checks the run directory against the request; writes `config.json` for a fresh run and
-/// returns the checkpoint to resume from.
-fn prepare_run_dir(options: &RunOptions, checkpoints: &Checkpoints) -> Result<Option<TrainState>, TrainError> {
+/// Checks the run directory against the request (creating it) and returns the checkpoint to
+/// resume from; writes nothing else.
+fn check_run_dir(options: &RunOptions, checkpoints: &Checkpoints) -> Result<Option<TrainState>, TrainError> {
     let dir = &options.out;
     let run_dir = |reason: String| TrainError::RunDir { path: dir.clone(), reason };
     std::fs::create_dir_all(dir).map_err(|source| TrainError::Io { path: dir.clone(), source })?;
@@ -199,12 +253,15 @@ fn prepare_run_dir(options: &RunOptions, checkpoints: &Checkpoints) -> Result<Op
             }
             Ok(latest)
         }
-        (None, _) => {
-            let json = serde_json::to_vec_pretty(&options.config).expect("config serialises");
-            write_atomic(&config_path, &json).map_err(|source| TrainError::Io { path: config_path, source })?;
-            Ok(None)
-        }
+        (None, _) => Ok(None),
     }
+}
+
+/// `config.json` of a fresh run.
+fn write_config(options: &RunOptions) -> Result<(), TrainError> {
+    let path = options.out.join("config.json");
+    let json = serde_json::to_vec_pretty(&options.config).expect("config serialises");
+    write_atomic(&path, &json).map_err(|source| TrainError::Io { path, source })
 }
 
 fn read_config(path: &Path) -> Result<RunConfig, TrainError> {
@@ -212,17 +269,23 @@ fn read_config(path: &Path) -> Result<RunConfig, TrainError> {
     serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint { path: path.into(), reason: e.to_string() })
 }
 
-/// A checkpoint plus the loss plot.
+/// A checkpoint plus the loss plot, written by rank 0 (`metrics` is its log) once every rank's
+/// weights are found equal.
 fn save(
     checkpoints: &Checkpoints,
     model: &LatentFusion,
     optim: &ModuleOptimizer,
     state: &TrainState,
-    metrics: &MetricsLog,
-    out: &Path,
+    metrics: Option<&MetricsLog>,
+    group: &dyn ProcessGroup,
 ) -> Result<TrainState, TrainError> {
+    if !replicas_agree(model, group) {
+        let reason = format!("step {}: the processes' weights differ; nothing of this step was saved", state.step);
+        return Err(TrainError::Group { reason });
+    }
+    let Some(metrics) = metrics else { return Ok(state.clone()) };
     let state = checkpoints.save(model, optim, state)?;
-    let path = out.join("loss.png");
+    let path = checkpoints.run_dir().join("loss.png");
     loss_plot(&metrics.losses).save(&path).map_err(|e| TrainError::Export { path, reason: e.to_string() })?;
     Ok(state)
 }
@@ -265,7 +328,8 @@ fn progress_bar(show: bool, steps: u64, position: u64) -> ProgressBar {
 mod tests {
     use std::path::PathBuf;
 
-    use super::super::config::{DepthLoss, LossConfig, TrainConfig};
+    use super::super::config::{DepthLoss, LossConfig};
+    use super::super::exchange::flat_weights;
     use super::super::fixtures::write_ellipsoids;
     use super::super::log::read_metrics;
     use super::*;
@@ -366,21 +430,9 @@ mod tests {
         let device = Device::flex();
         let load = |run: &Path| ckpt(run).load_model(LatentFusionConfig::smoke().init(&device).unwrap(), 3).unwrap();
         let (m1, m2) = (load(&a), load(&b));
-        let (w1, w2) = (weights(&m1), weights(&m2));
+        let (w1, w2) = (flat_weights(&m1), flat_weights(&m2));
         let diff = w1.iter().zip(&w2).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
         assert!(diff < 1e-4, "weights differ by {diff}");
-    }
-
-    fn weights(model: &LatentFusion) -> Vec<f32> {
-        struct All(Vec<f32>);
-        impl ModuleVisitor for All {
-            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-                self.0.extend(param.val().into_data().try_to_vec::<f32>().unwrap());
-            }
-        }
-        let mut all = All(vec![]);
-        model.visit(&mut all);
-        all.0
     }
 
     #[test]
