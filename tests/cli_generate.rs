@@ -269,3 +269,35 @@ fn a_gltf_whose_bin_is_shorter_than_its_views_is_skipped_and_render_names_it() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("b_short.gltf") && err.contains("overruns buffer 0"), "{err}");
 }
+
+#[test]
+fn meshes_that_normalise_to_nothing_are_skipped_and_render_refuses_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let meshes = tmp.path().join("meshes");
+    std::fs::create_dir_all(&meshes).unwrap();
+    write_tetrahedron(&meshes.join("a_tri.obj"));
+    // One vertex at 1e30: f32 distances overflow, the scale was 0. One at 1e18: the scale is finite
+    // but the other vertices collapse onto one point, and every mask was empty.
+    let tetra = std::fs::read_to_string(meshes.join("a_tri.obj")).unwrap();
+    for (name, far) in [("b_1e30.obj", "1e30"), ("c_1e18.obj", "1e18")] {
+        std::fs::write(meshes.join(name), format!("{tetra}v {far} {far} {far}\nf 1 2 5\n")).unwrap();
+    }
+    let out = tmp.path().join("d");
+    let text =
+        ok(generate(&out, &["--meshes", meshes.to_str().unwrap(), "--objects", "3", "--views", "2"]).output().unwrap());
+    assert!(text.contains("1 objects, 2 views") && text.contains("2 failures"), "{text}");
+    assert!(text.contains("b_1e30.obj: mesh") && text.contains("bounding diameter inf"), "{text}");
+    assert!(text.contains("c_1e18.obj: 2 of 2 views show nothing"), "{text}");
+    let cam = tmp.path().join("camera.json");
+    write_camera(&cam);
+    for (name, expect) in [("b_1e30.obj", "not finite and positive"), ("c_1e18.obj", "covers no pixel")] {
+        let r = tmp.path().join("r");
+        let mut cmd = bin();
+        cmd.args(["render", "--normalize", "--mesh"]).arg(meshes.join(name)).arg("--camera").arg(&cam).arg("--out");
+        let out = cmd.arg(&r).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(err.contains(name) && err.contains(expect), "{err}");
+        assert!(!r.join("mask.png").exists());
+    }
+}

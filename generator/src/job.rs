@@ -231,6 +231,7 @@ impl Job {
             view_lights.push(json!({ "lights": lights }));
             bar.inc(1);
         }
+        check_masks(&views).map_err(fail)?;
         let full = self.cfg.camera.intrinsics();
         let full_frame = (self.cfg.mode == Mode::Crop).then_some(&full);
         let encoded: Result<Vec<EncodedView>, ShardError> =
@@ -274,5 +275,19 @@ impl Job {
         let path = self.out.join(format!("summary-{:04}-of-{:04}.json", self.worker.index, self.worker.count));
         let text = serde_json::to_vec_pretty(summary).map_err(std::io::Error::from);
         text.and_then(|t| write_atomic(&path, &t)).map_err(|source| JobError::Io { path, source })
+    }
+}
+
+/// A kept object is seen in every view: the pose sampler keeps its bounding sphere in frame, so an
+/// empty mask means a mesh that normalisation collapsed (an outlying vertex far from the rest).
+fn check_masks(views: &[View]) -> Result<(), String> {
+    let empty: Vec<usize> = views.iter().enumerate().filter(|(_, v)| v.mask_area() == 0).map(|(i, _)| i).collect();
+    match empty.first() {
+        None => Ok(()),
+        Some(first) => Err(format!(
+            "{} of {} views show nothing (first: view {first}): the normalised mesh covers no pixel",
+            empty.len(),
+            views.len()
+        )),
     }
 }

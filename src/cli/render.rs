@@ -62,6 +62,14 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let lights = sample_lights(&cfg, center, &mut seed::rng(args.seed, &[]));
     let settings = RenderSettings { spp: args.spp.max(1), bounces: args.bounces, shadows: true };
     let view = render(&object, &camera, &lights, &settings, seed::derive(args.seed, &[1]));
+    if view.mask_area() == 0 {
+        anyhow::bail!(
+            "{}: the mesh covers no pixel of the {}x{} image (is it in front of the camera?); nothing written",
+            args.mesh.display(),
+            view.mask.width(),
+            view.mask.height()
+        );
+    }
     write_outputs(&view, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     println!(
         "{}: {} pixels of {} covered; depth {:.4} to {:.4}",

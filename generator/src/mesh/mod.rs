@@ -148,6 +148,7 @@ impl TriMesh {
     }
 
     /// Recentres on the bounding-box centre and scales to `diameter` (original `rendering.load_object`).
+    /// On a [`TriMesh::validated`] mesh the scale is finite and positive.
     pub fn normalize(&mut self, diameter: f32) -> Normalization {
         let offset = self.bounds().center();
         let scale = diameter / self.diameter();
@@ -158,7 +159,9 @@ impl TriMesh {
     }
 
     /// Drops triangles with non-finite or out-of-range vertices or zero area, and non-finite normals
-    /// and UVs; errors (naming `path`) when nothing usable is left.
+    /// and UVs; errors (naming `path`) when nothing usable is left, or when the bounding diameter of
+    /// what is left is not finite and positive (coordinates so large that f32 distances overflow,
+    /// as one vertex at 1e30 does: [`TriMesh::normalize`] would scale by 0).
     pub fn validated(mut self, path: impl Into<PathBuf>) -> Result<TriMesh, MeshError> {
         let n = self.positions.len() as u32;
         let total = self.triangles.len();
@@ -201,6 +204,15 @@ impl TriMesh {
         }
         // Bounds must come from used vertices only: drop unreferenced ones (a NaN vertex may be unused).
         self.compact();
+        let diameter = self.diameter();
+        if !(diameter.is_finite() && diameter > 0.0) {
+            return Err(MeshError::Malformed {
+                path: path.into(),
+                reason: format!(
+                    "bounding diameter {diameter} is not finite and positive (coordinates too large for f32)"
+                ),
+            });
+        }
         Ok(self)
     }
 
@@ -277,6 +289,27 @@ mod tests {
         let m = TriMesh { positions: vec![Vec3::NAN; 3], triangles: vec![[0, 1, 2]], ..Default::default() };
         let e = m.validated("bad.obj").unwrap_err().to_string();
         assert!(e.contains("bad.obj") && e.contains("no usable triangles"), "{e}");
+    }
+
+    #[test]
+    fn meshes_too_large_for_f32_normalisation_are_malformed() {
+        let far = |p: Vec3| {
+            let mut m = quad();
+            m.positions[3] = p;
+            m
+        };
+        let mut huge = quad();
+        huge.positions.iter_mut().for_each(|p| *p *= 1e25);
+        for m in [far(Vec3::new(0.0, 1e30, 0.0)), huge] {
+            let e = m.validated("far.obj").unwrap_err();
+            let msg = e.to_string();
+            assert!(matches!(e, MeshError::Malformed { .. }) && msg.contains("far.obj"), "{msg}");
+            assert!(msg.contains("bounding diameter inf is not finite and positive"), "{msg}");
+        }
+        // Large but representable: the scale is finite and positive.
+        let mut m = far(Vec3::new(0.0, 1e18, 0.0)).validated("far.obj").unwrap();
+        let n = m.normalize(1.0);
+        assert!(n.scale.is_finite() && n.scale > 0.0, "{n:?}");
     }
 
     #[test]
