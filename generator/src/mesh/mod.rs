@@ -258,6 +258,15 @@ impl TriMesh {
     }
 }
 
+/// Face indices checked against the vertex count: every loader rejects a face past the vertices
+/// (naming where it is) rather than dropping it. The error names the index.
+fn check_indices(indices: &[u32], vertices: usize) -> Result<(), String> {
+    match indices.iter().find(|&&i| i as usize >= vertices) {
+        Some(i) => Err(format!("vertex index {i} out of range ({vertices} vertices)")),
+        None => Ok(()),
+    }
+}
+
 /// `v[order[k]]` for each k; an empty attribute stays empty.
 fn pick<T: Copy>(v: &[T], order: &[usize]) -> Vec<T> {
     if v.is_empty() { Vec::new() } else { order.iter().map(|&i| v[i]).collect() }

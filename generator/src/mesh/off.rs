@@ -7,7 +7,7 @@ use std::str::FromStr;
 
 use glam::Vec3;
 
-use super::{MeshError, TriMesh};
+use super::{MeshError, TriMesh, check_indices};
 
 /// Loads an OFF file. Not validated: [`super::load_mesh`] validates.
 pub fn load_off(path: &Path) -> Result<TriMesh, MeshError> {
@@ -62,10 +62,8 @@ fn face(line: &str, n: usize, nv: usize) -> Result<Vec<u32>, String> {
         return Err(format!("line {n}: face with {k} vertices (need at least 3)"));
     }
     let idx: Vec<u32> = numbers(line, n, "face vertex index", k + 1)?;
-    match idx[1..].iter().find(|&&i| i as usize >= nv) {
-        Some(i) => Err(format!("line {n}: face vertex index {i} out of range ({nv} vertices)")),
-        None => Ok(idx[1..].to_vec()),
-    }
+    check_indices(&idx[1..], nv).map_err(|e| format!("line {n}: face {e}"))?;
+    Ok(idx[1..].to_vec())
 }
 
 /// The first `count` whitespace-separated numbers of `line` (line number `n`, naming `what`).

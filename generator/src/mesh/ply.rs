@@ -10,7 +10,7 @@ use ply_rs_bw::ply::{DefaultElement, Property};
 
 use super::obj::load_texture;
 use super::off::fan;
-use super::{MeshError, SourceMaterial, TriMesh};
+use super::{MeshError, SourceMaterial, TriMesh, check_indices};
 
 /// Property pairs that may hold texture coordinates, in order of preference.
 const UV_NAMES: [[&str; 2]; 4] = [["s", "t"], ["u", "v"], ["texture_u", "texture_v"], ["texture_s", "texture_t"]];
@@ -31,7 +31,7 @@ pub fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
         None => Vec::new(),
     };
     let faces = ply.payload.get("face").map(Vec::as_slice).unwrap_or_default();
-    let triangles = triangles(faces).map_err(malformed)?;
+    let triangles = triangles(faces, positions.len()).map_err(malformed)?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let materials = vec![texture_material(&ply.header.comments, dir)];
     Ok(TriMesh {
@@ -64,14 +64,16 @@ fn vectors<const N: usize>(vertices: &[DefaultElement], names: [&str; N]) -> Res
         .collect()
 }
 
-/// Fan-triangulated faces from the `vertex_indices` (or `vertex_index`) list of each face.
-fn triangles(faces: &[DefaultElement]) -> Result<Vec<[u32; 3]>, String> {
+/// Fan-triangulated faces from the `vertex_indices` (or `vertex_index`) list of each face, each
+/// index below `vertices`.
+fn triangles(faces: &[DefaultElement], vertices: usize) -> Result<Vec<[u32; 3]>, String> {
     let mut out = Vec::with_capacity(faces.len());
     for (i, f) in faces.iter().enumerate() {
         let list = f.get("vertex_indices").or_else(|| f.get("vertex_index"));
         let poly = list
             .and_then(Property::to_u32_list)
             .ok_or_else(|| format!("face {i}: no vertex_indices list of non-negative integers"))?;
+        check_indices(&poly, vertices).map_err(|e| format!("face {i}: {e}"))?;
         fan(&poly, &mut out);
     }
     Ok(out)
@@ -178,5 +180,19 @@ mod tests {
         std::fs::write(&path, no_z).unwrap();
         let e = load_mesh(&path).unwrap_err().to_string();
         assert!(e.contains("vertex 0: property z missing"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_face_index_is_malformed_naming_the_face() {
+        let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+            property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n\
+            0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 3\n";
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.ply");
+        std::fs::write(&path, text).unwrap();
+        let e = load_mesh(&path).unwrap_err();
+        let msg = e.to_string();
+        assert!(matches!(e, MeshError::Malformed { .. }), "{msg}");
+        assert!(msg.contains("bad.ply") && msg.contains("face 1: vertex index 3 out of range (3 vertices)"), "{msg}");
     }
 }

@@ -105,14 +105,14 @@ fn type_error(what: &str, a: &Accessor) -> String {
 
 #[cfg(test)]
 mod tests {
-    use std::path::{Path, PathBuf};
+    use std::path::Path;
 
     use super::super::super::{MeshError, load_mesh};
+    use super::super::fixtures::{f32_bytes, glb, write};
 
     /// Positions (0,0,0), (1,0,0), (0,1,0) as little-endian f32 (36 bytes), then 4 spare bytes.
     fn triangle_bytes() -> Vec<u8> {
-        let p: [f32; 10] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0];
-        p.iter().flat_map(|v| v.to_le_bytes()).collect()
+        f32_bytes(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
     }
 
     /// One textured triangle: accessor 0 (positions) on bufferView 0 = bytes 0..36, the texture's
@@ -132,23 +132,6 @@ mod tests {
     }
 
     const POSITIONS: &str = r#""attributes":{"POSITION":0},"#;
-
-    /// A GLB container of `json` and a BIN chunk of `bin`, each chunk padded to 4 bytes.
-    fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
-        let chunk = |kind: &[u8; 4], data: &[u8], pad: u8| {
-            let mut c = data.to_vec();
-            c.resize(data.len().div_ceil(4) * 4, pad);
-            [&(c.len() as u32).to_le_bytes()[..], kind, &c].concat()
-        };
-        let body = [chunk(b"JSON", json.as_bytes(), b' '), chunk(b"BIN\0", bin, 0)].concat();
-        [&b"glTF"[..], &2u32.to_le_bytes(), &(12 + body.len() as u32).to_le_bytes(), &body].concat()
-    }
-
-    fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
-        let path = dir.join(name);
-        std::fs::write(&path, bytes).unwrap();
-        path
-    }
 
     fn malformed(path: &Path, expect: &str) {
         let e = load_mesh(path).unwrap_err();

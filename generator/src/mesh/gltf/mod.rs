@@ -1,9 +1,12 @@
 //! glTF 2.0 / GLB loading with the `gltf` crate: every triangle-list primitive of every node of the
 //! default scene with node transforms applied, TEXCOORD_0, and the base colour factor and texture.
 //! Files that require an extension (Draco, meshopt, KTX2, …) are rejected, naming it, and so are
-//! byte ranges outside their buffers and attributes of types glTF does not allow ([`check`]).
+//! byte ranges outside their buffers, attributes of types glTF does not allow ([`check`]) and
+//! indices past the vertices.
 
 mod check;
+#[cfg(test)]
+mod fixtures;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -16,7 +19,7 @@ use ::gltf::{Document, Gltf, Node, Primitive};
 use glam::{Mat3, Mat4, Vec2, Vec3};
 use image::RgbImage;
 
-use super::{MeshError, SourceMaterial, TriMesh};
+use super::{MeshError, SourceMaterial, TriMesh, check_indices};
 
 /// Deepest node hierarchy followed (guards against cyclic node graphs).
 const MAX_DEPTH: usize = 256;
@@ -76,22 +79,21 @@ fn visit(ctx: &Ctx, node: Node, parent: Mat4, depth: usize, out: &mut TriMesh) -
             );
             continue;
         }
-        check::check_primitive(&primitive)
-            .map_err(|e| format!("node {} primitive {}: {e}", node.index(), primitive.index()))?;
         let slot = primitive.material().index().map_or(ctx.default_slot, |i| i as u32);
-        match primitive_mesh(&primitive, ctx.buffers, world_from_node, slot) {
-            Some(m) => out.append(m),
-            None => tracing::warn!("{}: primitive of node {} has no positions", ctx.path.display(), node.index()),
-        }
+        let mesh = check::check_primitive(&primitive)
+            .and_then(|()| primitive_mesh(&primitive, ctx.buffers, world_from_node, slot))
+            .map_err(|e| format!("node {} primitive {}: {e}", node.index(), primitive.index()))?;
+        out.append(mesh);
     }
     node.children().try_for_each(|child| visit(ctx, child, world_from_node, depth + 1, out))
 }
 
 /// One triangle-list primitive in world space (normals by the inverse transpose; winding kept
-/// front-facing under mirroring transforms).
-fn primitive_mesh(p: &Primitive, buffers: &[BufferData], world: Mat4, slot: u32) -> Option<TriMesh> {
+/// front-facing under mirroring transforms); an index past the positions is an error.
+fn primitive_mesh(p: &Primitive, buffers: &[BufferData], world: Mat4, slot: u32) -> Result<TriMesh, String> {
     let reader = p.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
-    let positions: Vec<Vec3> = reader.read_positions()?.map(|v| world.transform_point3(Vec3::from(v))).collect();
+    let positions = reader.read_positions().ok_or("POSITION not readable")?;
+    let positions: Vec<Vec3> = positions.map(|v| world.transform_point3(Vec3::from(v))).collect();
     let normal_from_object = Mat3::from_mat4(world).inverse().transpose();
     let normals = reader
         .read_normals()
@@ -103,10 +105,11 @@ fn primitive_mesh(p: &Primitive, buffers: &[BufferData], world: Mat4, slot: u32)
         Some(i) => i.into_u32().collect(),
         None => (0..positions.len() as u32).collect(),
     };
+    check_indices(&indices, positions.len())?;
     let mirrored = world.determinant() < 0.0;
     let triangles: Vec<[u32; 3]> =
         indices.chunks_exact(3).map(|t| if mirrored { [t[0], t[2], t[1]] } else { [t[0], t[1], t[2]] }).collect();
-    Some(TriMesh { positions, normals, uvs, slots: vec![slot; triangles.len()], triangles, materials: Vec::new() })
+    Ok(TriMesh { positions, normals, uvs, slots: vec![slot; triangles.len()], triangles, materials: Vec::new() })
 }
 
 /// The file's materials: name, linear base colour factor and decoded base colour texture.
@@ -171,6 +174,7 @@ fn to_rgb(img: &ImageData) -> Option<RgbImage> {
 #[cfg(test)]
 mod tests {
     use super::super::load_mesh;
+    use super::fixtures::{f32_bytes, positions_accessor, primitive_glb};
     use super::*;
 
     /// Positions (0,0,0), (1,0,0), (0,1,0) then three +Z normals, as little-endian f32.
@@ -225,6 +229,20 @@ mod tests {
         let e = load_mesh(&write(dir.path(), &triangle_gltf(ext))).unwrap_err();
         assert!(matches!(e, MeshError::Malformed { .. }), "{e}");
         assert!(e.to_string().contains("tri.gltf") && e.to_string().contains("KHR_draco_mesh_compression"), "{e}");
+    }
+
+    #[test]
+    fn index_past_the_positions_is_malformed() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut bin = f32_bytes(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        bin.extend([0u16, 1, 7, 0].iter().flat_map(|i| i.to_le_bytes()));
+        let indices = r#"{"bufferView":0,"byteOffset":36,"componentType":5123,"count":3,"type":"SCALAR"}"#;
+        let accessors = format!("{},{indices}", positions_accessor(0, 3, [1.0, 1.0, 0.0]));
+        let glb = primitive_glb(r#""attributes":{"POSITION":0},"indices":1"#, &accessors, &bin);
+        let e = load_mesh(&fixtures::write(dir.path(), "bad.glb", &glb)).unwrap_err();
+        let msg = e.to_string();
+        assert!(matches!(e, MeshError::Malformed { .. }) && msg.contains("bad.glb"), "{msg}");
+        assert!(msg.contains("node 0 primitive 0: vertex index 7 out of range (3 vertices)"), "{msg}");
     }
 
     #[test]
