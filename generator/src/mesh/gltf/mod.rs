@@ -1,5 +1,5 @@
-//! glTF 2.0 / GLB loading with the `gltf` crate: every triangle-list primitive of every node of the
-//! default scene with node transforms applied, TEXCOORD_0, and the base colour factor and texture.
+//! glTF 2.0 / GLB loading with the `gltf` crate: every triangle primitive (list, strip or fan) of
+//! every node of the default scene with node transforms applied, TEXCOORD_0, and the base colour factor and texture.
 //! Files that require an extension (Draco, meshopt, KTX2, …) are rejected, naming it, and so are
 //! byte ranges outside their buffers, attributes of types glTF does not allow ([`check`]) and
 //! indices past the vertices.
@@ -70,7 +70,7 @@ fn visit(ctx: &Ctx, node: Node, parent: Mat4, depth: usize, out: &mut TriMesh) -
     }
     let world_from_node = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
     for primitive in node.mesh().iter().flat_map(|m| m.primitives()) {
-        if primitive.mode() != Mode::Triangles {
+        if !matches!(primitive.mode(), Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
             tracing::warn!(
                 "{}: skipping {:?} primitive of node {}",
                 ctx.path.display(),
@@ -88,7 +88,7 @@ fn visit(ctx: &Ctx, node: Node, parent: Mat4, depth: usize, out: &mut TriMesh) -
     node.children().try_for_each(|child| visit(ctx, child, world_from_node, depth + 1, out))
 }
 
-/// One triangle-list primitive in world space (normals by the inverse transpose; winding kept
+/// One triangle primitive in world space (normals by the inverse transpose; winding kept
 /// front-facing under mirroring transforms); an index past the positions is an error.
 fn primitive_mesh(p: &Primitive, buffers: &[BufferData], world: Mat4, slot: u32) -> Result<TriMesh, String> {
     let reader = p.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
@@ -107,9 +107,22 @@ fn primitive_mesh(p: &Primitive, buffers: &[BufferData], world: Mat4, slot: u32)
     };
     check_indices(&indices, positions.len())?;
     let mirrored = world.determinant() < 0.0;
-    let triangles: Vec<[u32; 3]> =
-        indices.chunks_exact(3).map(|t| if mirrored { [t[0], t[2], t[1]] } else { [t[0], t[1], t[2]] }).collect();
+    let triangles: Vec<[u32; 3]> = assemble(p.mode(), &indices)
+        .into_iter()
+        .map(|[a, b, c]| if mirrored { [a, c, b] } else { [a, b, c] })
+        .collect();
     Ok(TriMesh { positions, normals, uvs, slots: vec![slot; triangles.len()], triangles, materials: Vec::new() })
+}
+
+/// The triangles that `indices` describe under a triangle `mode` (glTF 2.0 §3.7.2.1): a list by
+/// threes, a strip as p_i = {v_i, v_{i+(1+i%2)}, v_{i+(2-i%2)}}, a fan as p_i = {v_{i+1}, v_{i+2}, v_0}.
+fn assemble(mode: Mode, v: &[u32]) -> Vec<[u32; 3]> {
+    let n = v.len().saturating_sub(2);
+    match mode {
+        Mode::TriangleStrip => (0..n).map(|i| [v[i], v[i + 1 + i % 2], v[i + 2 - i % 2]]).collect(),
+        Mode::TriangleFan => (0..n).map(|i| [v[i + 1], v[i + 2], v[0]]).collect(),
+        _ => v.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+    }
 }
 
 /// The file's materials: name, linear base colour factor and decoded base colour texture.
@@ -229,6 +242,26 @@ mod tests {
         let e = load_mesh(&write(dir.path(), &triangle_gltf(ext))).unwrap_err();
         assert!(matches!(e, MeshError::Malformed { .. }), "{e}");
         assert!(e.to_string().contains("tri.gltf") && e.to_string().contains("KHR_draco_mesh_compression"), "{e}");
+    }
+
+    #[test]
+    fn strips_and_fans_are_the_spec_triangles_with_one_winding() {
+        let dir = tempfile::tempdir().unwrap();
+        let v = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)];
+        let mut bin = f32_bytes(&v.map(|p| p.to_array()).concat());
+        bin.extend([0u16, 1, 3, 2].iter().flat_map(|i| i.to_le_bytes()));
+        let indices = r#"{"bufferView":0,"byteOffset":48,"componentType":5123,"count":4,"type":"SCALAR"}"#;
+        let accessors = format!("{},{indices}", positions_accessor(0, 4, [1.0, 1.0, 0.0]));
+        let cases = [
+            (r#""mode":5"#, [[v[0], v[1], v[2]], [v[1], v[3], v[2]]]),
+            (r#""mode":6,"indices":1"#, [[v[1], v[3], v[0]], [v[3], v[2], v[0]]]),
+        ];
+        for (mode, expect) in cases {
+            let glb = primitive_glb(&format!(r#""attributes":{{"POSITION":0}},{mode}"#), &accessors, &bin);
+            let m = load_mesh(&fixtures::write(dir.path(), "quad.glb", &glb)).unwrap();
+            let got: Vec<[Vec3; 3]> = m.triangles.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
+            assert_eq!(got, expect, "{mode}");
+        }
     }
 
     #[test]
