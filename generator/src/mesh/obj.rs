@@ -1,6 +1,8 @@
 //! Wavefront OBJ + MTL loading with tobj (ShapeNetCore.v2's `model_normalized.obj` format): one
 //! material slot per MTL material, Kd colour, `map_Kd` texture resolved next to the MTL with a
-//! case-insensitive fallback. A missing MTL or texture only warns.
+//! case-insensitive fallback. A missing or malformed MTL, or a missing texture, only warns. Bytes
+//! that are not UTF-8 (Latin-1 comments and names of older exporters) are decoded lossily: tobj
+//! stops at the first such line, and they can only be in names and comments.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -24,11 +26,12 @@ pub fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
     // The directory each loaded material came from, indexed like tobj's merged material list.
     let mtl_dirs: RefCell<Vec<PathBuf>> = RefCell::default();
     let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-    let mut rest: &[u8] = &bytes;
+    let text = String::from_utf8_lossy(&bytes);
+    let mut rest = text.as_bytes();
     let loaded = tobj::load_obj_buf(&mut rest, &options, |mtl| load_mtl(&obj_dir.join(mtl), &mtl_dirs));
     let (models, materials) = loaded.map_err(|e| MeshError::Malformed {
         path: path.to_owned(),
-        reason: format!("{e} (detected at line {})", line_at(&bytes, bytes.len() - rest.len())),
+        reason: format!("{e} (detected at line {})", line_at(text.as_bytes(), text.len() - rest.len())),
     })?;
     // The loader closure never fails, so tobj's material result is always Ok.
     let materials = materials.unwrap_or_default();
@@ -50,7 +53,10 @@ pub fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
 
 /// tobj material loader: a missing or malformed MTL warns and yields no materials.
 fn load_mtl(mtl: &Path, dirs: &RefCell<Vec<PathBuf>>) -> tobj::MTLLoadResult {
-    match tobj::load_mtl(mtl) {
+    let parsed = std::fs::read(mtl).map_err(|e| e.to_string()).and_then(|bytes| {
+        tobj::load_mtl_buf(&mut String::from_utf8_lossy(&bytes).as_bytes()).map_err(|e| e.to_string())
+    });
+    match parsed {
         Ok((materials, names)) => {
             let dir = mtl.parent().unwrap_or(Path::new(".")).to_owned();
             dirs.borrow_mut().extend(std::iter::repeat_n(dir, materials.len()));
@@ -184,6 +190,28 @@ mod tests {
         assert_eq!(m.materials.len(), 1);
         assert!(m.materials[0].texture.is_none() && m.materials[0].base_color.is_none());
         assert!(m.slots.iter().all(|&s| s == 0));
+    }
+
+    #[test]
+    fn malformed_mtl_loads_with_the_default_material_and_a_warning() {
+        let dir = tempfile::tempdir().unwrap();
+        let obj = write(dir.path(), "cube.obj", CUBE);
+        write(dir.path(), "cube.mtl", &MTL.replace("Kd 0.8 0.1 0.1", "Kd 0.8 x 0.1"));
+        let (m, warns) = warnings(|| load_mesh(&obj).unwrap());
+        assert!(warns.iter().any(|w| w.contains("cube.mtl") && w.contains("using default materials")), "{warns:?}");
+        assert_eq!((m.triangles.len(), m.materials.len(), m.materials[0].name.as_str()), (12, 1, "default"));
+    }
+
+    #[test]
+    fn latin1_comments_and_names_load() {
+        let dir = tempfile::tempdir().unwrap();
+        let obj = dir.path().join("cube.obj");
+        fs::write(&obj, [&b"# Export\xe9 par Caf\xe9\n"[..], CUBE.as_bytes()].concat()).unwrap();
+        fs::write(dir.path().join("cube.mtl"), [&b"# mat\xe9riaux\n"[..], MTL.as_bytes()].concat()).unwrap();
+        let m = load_mesh(&obj).unwrap();
+        assert_eq!(m.triangles.len(), 12);
+        let names: Vec<&str> = m.materials.iter().map(|m| m.name.as_str()).collect();
+        assert_eq!(names, ["red", "wood"]);
     }
 
     /// Collects the WARN messages `f` emits.
