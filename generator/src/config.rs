@@ -27,6 +27,9 @@ pub enum ConfigError {
     },
 }
 
+/// The crop sides `crop_size` may take, pixels (the paper's 128 and the shipped 256 and 64 among them).
+pub const CROP_SIZES: std::ops::RangeInclusive<u32> = 64..=256;
+
 /// Whole-frame rendering (the default) or the S x S zoom crop the network sees.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -102,7 +105,7 @@ pub struct GenerateConfig {
     pub views: usize,
     /// Full frames or zoom crops.
     pub mode: Mode,
-    /// Crop side S in crop mode (128 in the paper, 256 in the shipped config).
+    /// Crop side S in crop mode, 64 to 256 (128 in the paper, 256 in the shipped config).
     pub crop_size: u32,
     /// The zoom's target distance d'; default from S (5.78 for 128, 2.854 for 256).
     pub camera_dist: Option<f32>,
@@ -254,12 +257,17 @@ impl GenerateConfig {
             ("objects_per_shard", self.objects_per_shard),
             ("views", self.views),
             ("spp", self.spp as usize),
-            ("crop_size", self.crop_size as usize),
         ];
         for (field, v) in positive {
             if v == 0 {
                 return bad(field, "must be at least 1".into());
             }
+        }
+        if !CROP_SIZES.contains(&self.crop_size) {
+            return bad(
+                "crop_size",
+                format!("expected {} to {} pixels, got {}", CROP_SIZES.start(), CROP_SIZES.end(), self.crop_size),
+            );
         }
         if self.categories.is_empty() {
             return bad("categories", "expected at least one category".into());
@@ -324,6 +332,8 @@ mod tests {
             ("p_texture = 1.5", "p_texture"),
             ("lights = [8, 3]", "lights"),
             ("views = 0", "views"),
+            ("crop_size = 32", "crop_size"),
+            ("crop_size = 512", "crop_size"),
             ("roughness = [0.0, 0.5]", "roughness"),
             ("mode = \"half\"", "mode"),
             ("categories = []", "categories"),
