@@ -179,8 +179,13 @@ impl TrainConfig {
         }
     }
 
-    /// Checks the values serde cannot; the error names the `[train]` key.
+    /// Checks the values serde cannot; the error names the `[train]` key. (`steps = 0` is refused
+    /// here, so that a config or `--steps 0` never writes an untrained model as a finished run;
+    /// [`super::train`] itself accepts any step count.)
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if self.steps == 0 {
+            return Err(("steps", "must be at least 1 (0 would write an untrained model)".into()));
+        }
         let positive = [
             ("batch_objects", self.batch_objects),
             ("input_views", self.input_views),
@@ -320,6 +325,9 @@ mod tests {
         assert!(section.contains("trian"), "{section}");
         let range = err(&smoke_text("workers = 0"));
         assert!(range.contains("[train] workers"), "{range}");
+        // Zero steps would write an untrained model and report success.
+        let range = err(&smoke_text("steps = 0"));
+        assert!(range.contains("[train] steps"), "{range}");
         let split = err(&smoke_text("batch_objects = 2\nworkers = 3"));
         assert!(split.contains("batch_objects"), "{split}");
         let model = err(&smoke_text("").replace("voxels = 8", "voxels = 4"));
