@@ -14,7 +14,7 @@ use latentfusion_generator::scene::sample_lights;
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// Mesh file (.obj, .gltf, .glb, .off, .ply).
+    /// Mesh file (.obj, .gltf, .glb, .off, .ply, .stl).
     #[arg(long)]
     mesh: PathBuf,
     /// Camera JSON: {"width", "height", "K", "R", "t"} with R, t mapping object to camera (OpenCV axes).

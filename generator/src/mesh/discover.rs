@@ -7,7 +7,7 @@ use std::path::{Component, Path, PathBuf};
 use super::MeshError;
 
 /// File extensions [`super::load_mesh`] reads (compared case-insensitively).
-pub const MESH_EXTENSIONS: [&str; 5] = ["obj", "gltf", "glb", "off", "ply"];
+pub const MESH_EXTENSIONS: [&str; 6] = ["obj", "gltf", "glb", "off", "ply", "stl"];
 
 /// The mesh files under `dir`: the relative paths listed in `dir/paths.txt` (one per line, blank lines
 /// and `#` comments skipped, in file order) when it exists, else every file with a supported extension
@@ -97,12 +97,13 @@ mod tests {
             "02691156/.cache/models/model_normalized.obj",
             ".hidden.obj",
             "extra/Scan.PLY",
+            "extra/part.stl",
         ] {
             touch(root, rel);
         }
         let found = discover_meshes(root).unwrap();
         let ids: Vec<String> = found.iter().map(|p| mesh_id(root, p)).collect();
-        assert_eq!(ids, ["02691156-aaa", "03001627-bbb", "extra_Scan"]);
+        assert_eq!(ids, ["02691156-aaa", "03001627-bbb", "extra_Scan", "extra_part"]);
         assert_eq!(found[0], root.join("02691156/aaa/models/model_normalized.obj"));
     }
 

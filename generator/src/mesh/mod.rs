@@ -6,12 +6,14 @@ mod gltf;
 mod obj;
 mod off;
 mod ply;
+mod stl;
 
 pub use discover::{MESH_EXTENSIONS, discover_meshes, mesh_id};
 pub use gltf::load_gltf;
 pub use obj::load_obj;
 pub use off::load_off;
 pub use ply::load_ply;
+pub use stl::load_stl;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -47,14 +49,14 @@ pub enum MeshError {
         reason: String,
     },
     /// The extension is not one of the supported formats.
-    #[error("mesh {path}: unsupported format (expected .obj, .gltf, .glb, .off or .ply)")]
+    #[error("mesh {path}: unsupported format (expected .obj, .gltf, .glb, .off, .ply or .stl)")]
     Unsupported {
         /// Offending file.
         path: PathBuf,
     },
 }
 
-/// Loads a mesh file by its extension (case-insensitive: obj, gltf, glb, off, ply) and validates it.
+/// Loads a mesh file by its extension (case-insensitive: obj, gltf, glb, off, ply, stl) and validates it.
 pub fn load_mesh(path: &Path) -> Result<TriMesh, MeshError> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     let mesh = match ext.as_str() {
@@ -62,6 +64,7 @@ pub fn load_mesh(path: &Path) -> Result<TriMesh, MeshError> {
         "gltf" | "glb" => load_gltf(path)?,
         "off" => load_off(path)?,
         "ply" => load_ply(path)?,
+        "stl" => load_stl(path)?,
         _ => return Err(MeshError::Unsupported { path: path.to_owned() }),
     };
     mesh.validated(path)

@@ -335,8 +335,8 @@ mod tests {
     #[test]
     fn unknown_extension_is_unsupported() {
         let dir = tempfile::tempdir().unwrap();
-        let e = load_mesh(&write(dir.path(), "cube.stl", CUBE)).unwrap_err();
-        assert!(matches!(e, MeshError::Unsupported { .. }) && e.to_string().contains("cube.stl"), "{e}");
+        let e = load_mesh(&write(dir.path(), "cube.fbx", CUBE)).unwrap_err();
+        assert!(matches!(e, MeshError::Unsupported { .. }) && e.to_string().contains("cube.fbx"), "{e}");
         assert!(load_mesh(&write(dir.path(), "CUBE.OBJ", CUBE)).is_ok());
     }
 
