@@ -2,6 +2,12 @@
 //! losses and weights, one run directory, resume across process counts, and a killed rank ending
 //! the job. Skips with a message when `mpirun` is absent, unless LATENTFUSION_REQUIRE_MPI is set
 //! (CI sets it). OpenMPI stays on the loopback interface.
+//!
+//! Two ranks of one worker run exactly the computation of one process with two workers (each
+//! forward pass holds one object, the two gradients are summed once), so those runs agree bit for
+//! bit. Against one process with one worker (one forward pass over both objects) they agree to
+//! rounding at first; the smoke network amplifies that rounding about tenfold a step (Adam moves
+//! parameters whose gradients are near zero by ±lr), as it does between one and two workers.
 #![cfg(feature = "mpi")]
 
 use std::path::{Path, PathBuf};
@@ -13,8 +19,8 @@ use latentfusion_trainer::train::{Checkpoints, RunConfig, flat_weights, read_met
 mod common;
 use common::{bin, ok};
 
-/// Relative tolerance of losses and weights against the one-process run.
-const TOLERANCE: f64 = 1e-4;
+/// Relative tolerance of the first steps' losses against one process with one worker.
+const ROUNDING: f64 = 1e-6;
 
 fn mpirun_available() -> bool {
     let found = Command::new("mpirun").arg("--version").output().is_ok_and(|o| o.status.success());
@@ -85,20 +91,12 @@ fn weights(config: &Path, run: &Path, step: u64) -> Vec<f32> {
     flat_weights(&Checkpoints::new(run, 10).load_model(model, step).unwrap())
 }
 
-fn assert_close(what: &str, a: &[f64], b: &[f64]) {
-    assert_eq!(a.len(), b.len(), "{what}: {a:?} vs {b:?}");
-    for (i, (x, y)) in a.iter().zip(b).enumerate() {
-        assert!((x - y).abs() <= TOLERANCE * x.abs().max(1.0), "{what}[{i}]: {x} vs {y}");
-    }
-}
-
+/// The same losses at every step (one line each) and the same final weights, bit for bit.
 fn assert_same_run(config: &Path, a: &Path, b: &Path, steps: u64) {
     let (la, lb) = (losses(a), losses(b));
     assert_eq!(la.iter().map(|l| l.0).collect::<Vec<_>>(), (1..=steps).collect::<Vec<_>>(), "one line per step");
-    assert_eq!(lb.iter().map(|l| l.0).collect::<Vec<_>>(), (1..=steps).collect::<Vec<_>>(), "one line per step");
-    assert_close("loss", &la.iter().map(|l| l.1).collect::<Vec<_>>(), &lb.iter().map(|l| l.1).collect::<Vec<_>>());
-    let to64 = |w: Vec<f32>| w.into_iter().map(f64::from).collect::<Vec<_>>();
-    assert_close("weights", &to64(weights(config, a, steps)), &to64(weights(config, b, steps)));
+    assert_eq!(la, lb, "losses of {} and {}", a.display(), b.display());
+    assert!(weights(config, a, steps) == weights(config, b, steps), "weights of {} and {}", a.display(), b.display());
 }
 
 #[test]
@@ -109,11 +107,16 @@ fn two_ranks_train_the_one_process_run_and_resume_across_rank_counts() {
     let tmp = tempfile::tempdir().unwrap();
     let (data, config) = (tmp.path().join("data"), config(tmp.path(), 10));
     ok(bin().args(["generate", "--config", "configs/smoke.toml", "--out"]).arg(&data).output().unwrap());
-    let (single, two, mixed) = (tmp.path().join("single"), tmp.path().join("two"), tmp.path().join("mixed"));
-    ok(one_process(&config, &data, &single, 20, &[]));
+    let run = |name: &str| tmp.path().join(name);
+    let (single, workers, two, mixed) = (run("single"), run("workers"), run("two"), run("mixed"));
+    ok(one_process(&config, &data, &single, 3, &[]));
+    ok(one_process(&config, &data, &workers, 20, &["--workers", "2"]));
     let text = ok(ranks(2, &config, &data, &two, 20, &[]));
     assert_eq!(text.matches("done: steps 0..20").count(), 1, "rank 0 alone reports: {text}");
-    assert_same_run(&config, &single, &two, 20);
+    assert_same_run(&config, &workers, &two, 20);
+    for ((step, a), (_, b)) in losses(&single).iter().zip(losses(&two)) {
+        assert!((a - b).abs() <= ROUNDING * a, "step {step}: one worker {a}, two ranks {b}");
+    }
     let metrics = read_metrics(&two.join("metrics.jsonl")).unwrap();
     assert!(metrics.iter().all(|m| m.allreduce_s > 0.0), "allreduce_s is timed");
     // views/s counts the global batch: 2 objects x (4 + 4) views a step.
@@ -125,10 +128,10 @@ fn two_ranks_train_the_one_process_run_and_resume_across_rank_counts() {
     assert_eq!(names.iter().filter(|n| n.starts_with("model-")).count(), 2, "{names:?}");
 
     // 10 steps in one process, then 10 more with 2 ranks.
-    ok(one_process(&config, &data, &mixed, 10, &[]));
+    ok(one_process(&config, &data, &mixed, 10, &["--workers", "2"]));
     let text = ok(ranks(2, &config, &data, &mixed, 20, &["--resume"]));
     assert!(text.contains("steps 10..20"), "{text}");
-    assert_same_run(&config, &single, &mixed, 20);
+    assert_same_run(&config, &workers, &mixed, 20);
 }
 
 /// The OpenMPI rank of process `pid`, from its environment.
@@ -179,4 +182,56 @@ fn a_killed_rank_ends_the_job_and_the_run_resumes_from_its_last_checkpoint() {
     let last = checkpoints.latest().unwrap().expect("a checkpoint survives").step;
     let text = ok(one_process(&config, &data, &run, last + 2, &["--resume"]));
     assert!(text.contains(&format!("steps {last}..{}", last + 2)), "{text}");
+}
+
+#[test]
+fn a_signal_on_one_rank_and_a_diverging_loss_stop_every_rank_at_the_same_step() {
+    if !mpirun_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, config, run) = (tmp.path().join("data"), config(tmp.path(), 2), tmp.path().join("run"));
+    ok(bin().args(["generate", "--config", "configs/smoke.toml", "--out"]).arg(&data).output().unwrap());
+
+    // SIGTERM (a scheduler's pre-emption) to rank 1 alone: both stop after the same step, rank 0
+    // saves a checkpoint there, and the job exits non-zero.
+    let mut c = mpirun(2);
+    train_args(&mut c, &config, &data, &run, 10_000);
+    let mut job = c.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    let checkpoints = Checkpoints::new(&run, 2);
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while checkpoints.latest().ok().flatten().is_none_or(|s| s.step < 2) {
+        assert!(Instant::now() < deadline, "no checkpoint at step 2 within 2 minutes");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let (rank1, _) = ranks_of(job.id()).into_iter().find(|(_, r)| r == "1").expect("rank 1 is a child of mpirun");
+    Command::new("kill").args(["-TERM", &rank1.to_string()]).status().unwrap();
+    let signalled = Instant::now();
+    let status = loop {
+        if let Some(status) = job.try_wait().unwrap() {
+            break status;
+        }
+        assert!(signalled.elapsed() < Duration::from_secs(60), "mpirun still running 60 s after SIGTERM");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut job.stdout.take().unwrap(), &mut stdout).unwrap();
+    assert!(!status.success() && stdout.contains("interrupted: steps 0.."), "{status}: {stdout}");
+    let last = losses(&run).last().expect("steps were logged").0;
+    assert_eq!(checkpoints.latest().unwrap().unwrap().step, last, "a checkpoint at the step where both stopped");
+
+    // A diverging loss: every rank fails at the same step; the checkpoint before it stays.
+    let diverging = tmp.path().join("diverging.toml");
+    let text = std::fs::read_to_string(&config).unwrap().replace("lr = 1e-3", "lr = 1e30");
+    std::fs::write(&diverging, text.replace("checkpoint_every = 2", "checkpoint_every = 1")).unwrap();
+    let out = ranks(2, &diverging, &data, &tmp.path().join("nan"), 50, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    // A rank that went on alone would wait forever in the next all-reduce: returning at all shows
+    // that both stopped at the same step. Rank 0 alone reports it.
+    let failed: Vec<&str> = err.lines().filter(|l| l.contains("non-finite")).collect();
+    assert_eq!(failed.len(), 1, "{err}");
+    let step: u64 = failed[0].split("step ").nth(1).and_then(|s| s.split(':').next()).unwrap().parse().unwrap();
+    let kept = Checkpoints::new(&tmp.path().join("nan"), 2).latest().unwrap().unwrap().step;
+    assert_eq!(kept, step - 1, "{err}");
 }

@@ -73,17 +73,19 @@ pub fn show_progress() -> bool {
     !QUIET.get().copied().unwrap_or(false)
 }
 
-/// Runs a subcommand.
-pub fn run(command: Command) -> anyhow::Result<()> {
+/// Runs a subcommand; the exit code of one that ended without an error (`train` stopped by a
+/// signal is not a success).
+pub fn run(command: Command) -> anyhow::Result<std::process::ExitCode> {
     match command {
+        Command::Train(args) => return train::run(args),
         Command::Generate(args) => generate::run(args),
         Command::Render(args) => render::run(args),
         Command::Inspect(args) => inspect::run(args),
-        Command::Train(args) => train::run(args),
         Command::EvalRecon(args) => eval_recon::run(args),
         Command::Register(args) => register::run(args),
         Command::Estimate(args) => estimate::run(args),
         Command::Evaluate(args) => evaluate::run(args),
         Command::Metrics(args) => metrics::run(args),
-    }
+    }?;
+    Ok(std::process::ExitCode::SUCCESS)
 }

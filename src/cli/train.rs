@@ -4,6 +4,7 @@
 //! process is one rank of the same run.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -37,8 +38,12 @@ pub struct TrainArgs {
     dry_run: bool,
 }
 
+/// Exit code of a run stopped by a signal before its last step (128 + SIGINT), so that a script's
+/// next stage does not start on an unfinished model.
+pub const INTERRUPTED: u8 = 130;
+
 /// Runs training (or the dry run) and prints where the run stands.
-pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
     super::scale::check(&args.config)?;
     let mut config = RunConfig::load(&args.config)?;
     config.train.workers = args.workers.unwrap_or(config.train.workers);
@@ -53,16 +58,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         let report =
             dry_run(&options, group.size()).with_context(|| format!("dry run of {}", args.config.display()))?;
         print_dry_run(&args.config, &options, &report);
-        return Ok(());
+        return Ok(ExitCode::SUCCESS);
     }
     install_stop_handler(&options.stop)?;
     let summary = match train_in(&options, group.as_ref()) {
         Ok(summary) => summary,
-        Err(e) if group.size() > 1 => abort_job(group.as_ref(), &anyhow::Error::new(e)),
+        // Every rank met it at the same step: rank 0 reports it, all exit.
+        Err(e) if e.is_collective() && group.rank() > 0 => return Ok(ExitCode::FAILURE),
+        Err(e) if !e.is_collective() && group.size() > 1 => abort_job(group.as_ref(), &anyhow::Error::new(e)),
         Err(e) => return Err(e).with_context(|| format!("training into {}", options.out.display())),
     };
+    let code = if summary.interrupted { ExitCode::from(INTERRUPTED) } else { ExitCode::SUCCESS };
     if group.rank() > 0 {
-        return Ok(());
+        return Ok(code);
     }
     let loss = summary.last_loss.map_or("-".into(), |l| format!("{l:.5}"));
     let how = if summary.interrupted { "interrupted" } else { "done" };
@@ -73,7 +81,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         options.config.train.steps,
         options.out.display()
     );
-    Ok(())
+    Ok(code)
 }
 
 /// Ctrl-C, SIGTERM and SIGHUP set the stop flag (every rank stops at the same step, the one where
@@ -89,7 +97,7 @@ fn install_stop_handler(stop: &Arc<AtomicBool>) -> anyhow::Result<()> {
     .context("installing the Ctrl-C handler")
 }
 
-/// An error on one rank of several ends the whole job, so that no rank waits in a collective.
+/// An error on one rank alone ends the whole job, so that no other rank waits in a collective.
 fn abort_job(group: &dyn ProcessGroup, error: &anyhow::Error) -> ! {
     eprintln!("error: rank {} of {}: {}", group.rank(), group.size(), crate::report(error));
     group.abort(1)

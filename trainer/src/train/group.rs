@@ -52,9 +52,9 @@ impl ProcessGroup for Single {
 }
 
 /// Launcher variables that give the job's process count: OpenMPI's mpirun, PMI (MPICH's hydra,
-/// `srun --mpi=pmi2`), PMIx, and Slurm's job step (not `SLURM_NTASKS`, which a batch script's one
-/// process also sees).
-pub const WORLD_SIZE_VARS: [&str; 4] = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "SLURM_STEP_NUM_TASKS"];
+/// `srun --mpi=pmi2`), and Slurm's job step, whatever its PMI plugin (not `SLURM_NTASKS`, which a
+/// batch script's one process also sees).
+pub const WORLD_SIZE_VARS: [&str; 3] = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "SLURM_STEP_NUM_TASKS"];
 
 /// The process count a launcher announced in `env` (the first of [`WORLD_SIZE_VARS`] set), or 1.
 pub fn launcher_world_size(env: impl Fn(&str) -> Option<String>) -> Result<usize, TrainError> {

@@ -115,3 +115,12 @@ pub enum TrainError {
         reason: String,
     },
 }
+
+impl TrainError {
+    /// Whether every rank of a multi-process run meets this error at the same step (it comes from
+    /// values the ranks share: the summed loss, the weights), so that all can exit normally;
+    /// any other error happens on one rank alone.
+    pub fn is_collective(&self) -> bool {
+        matches!(self, TrainError::NonFinite { .. } | TrainError::Group { .. })
+    }
+}
