@@ -197,6 +197,14 @@ fn a_bad_mesh_is_skipped_and_listed_never_aborting_the_run() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary-0000-of-0001.json")).unwrap()).unwrap();
     assert_eq!(summary["failures"].as_array().unwrap().len(), 2);
+    // Without the good mesh every object fails: the run lists them and exits 1.
+    std::fs::remove_file(meshes.join("a_tri.obj")).unwrap();
+    let mut all_bad = generate(&tmp.path().join("e"), &["--meshes", meshes.to_str().unwrap(), "--objects", "3"]);
+    let out = all_bad.output().unwrap();
+    let (text, err) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "{text}{err}");
+    assert!(text.contains("3 failures") && text.contains("b_nan.obj"), "{text}");
+    assert!(err.contains("no object written") && err.contains("all 3 failed"), "{err}");
 }
 
 #[test]

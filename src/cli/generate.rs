@@ -53,7 +53,7 @@ enum ModeArg {
     Crop,
 }
 
-/// Runs the job and prints the summary.
+/// Runs the job and prints the summary; a run in which every object failed is an error.
 pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     super::scale::check(&args.config)?;
     let mut cfg = GenerateConfig::load(&args.config)?;
@@ -94,6 +94,10 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
         for f in &summary.failures {
             println!("  {}: {}", f.source, f.reason);
         }
+    }
+    let failed = summary.failures.iter().filter(|f| f.object.is_some()).count();
+    if summary.objects == 0 && failed > 0 {
+        anyhow::bail!("no object written into {}: all {failed} failed (listed above)", args.out.display());
     }
     Ok(())
 }
