@@ -19,7 +19,8 @@ pub struct EvalReconArgs {
     /// models/default.safetensors.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
-    /// Folder of shard-NNNNNN.tar files; every object in it is evaluated.
+    /// Folder of shard-NNNNNN.tar files (every object of its readable shards is evaluated; unreadable
+    /// shards are skipped and listed), or one shard-NNNNNN.tar, which must be readable.
     #[arg(long)]
     data: PathBuf,
     /// Output folder for report.json and predictions.png.
@@ -63,5 +64,8 @@ pub fn run(args: EvalReconArgs) -> anyhow::Result<()> {
         n.mask_iou,
         options.out.join("report.json").display()
     );
+    for skipped in &report.skipped_shards {
+        println!("skipped unreadable shard {}: {}", skipped.path.display(), skipped.reason);
+    }
     Ok(())
 }

@@ -34,6 +34,9 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     let objects = reader.objects();
     let views: usize = objects.iter().map(|o| o.views).sum();
     println!("{}: {} objects, {} views", reader.tar_path().display(), objects.len(), views);
+    if reader.index_rebuilt() {
+        println!("index file missing: rebuilt from the tar headers");
+    }
     println!("{:<36} {:>5} {:>9} {:>9}  source", "key", "views", "diameter", "triangles");
     for o in objects {
         let meta = reader.read_object_json(&o.key)?;

@@ -18,6 +18,7 @@ pub struct ShardReader {
     tar: PathBuf,
     index: ShardIndex,
     by_key: HashMap<String, usize>,
+    rebuilt: bool,
 }
 
 impl ShardReader {
@@ -25,17 +26,24 @@ impl ShardReader {
     /// index is rebuilt from the tar headers. Checks the tar's size against the index.
     pub fn open(path: &Path) -> Result<ShardReader, ShardError> {
         let is_index = path.extension().is_some_and(|e| e == "json");
-        let (tar, index) = if is_index {
+        let (tar, index, rebuilt) = if is_index {
             let index = ShardIndex::load(path)?;
-            (path.with_file_name(&index.tar), index)
+            (path.with_file_name(&index.tar), index, false)
         } else {
             let index_path = path.with_extension("json");
-            let index = if index_path.exists() { ShardIndex::load(&index_path)? } else { ShardIndex::scan(path)? };
-            (path.to_path_buf(), index)
+            let rebuilt = !index_path.exists();
+            let index = if rebuilt { ShardIndex::scan(path)? } else { ShardIndex::load(&index_path)? };
+            (path.to_path_buf(), index, rebuilt)
         };
         index.check_tar_size(&tar)?;
         let by_key = index.objects.iter().enumerate().map(|(i, o)| (o.key.clone(), i)).collect();
-        Ok(ShardReader { tar, index, by_key })
+        Ok(ShardReader { tar, index, by_key, rebuilt })
+    }
+
+    /// Whether the index file was missing and the index was rebuilt from the tar headers (its
+    /// `meta` is then null).
+    pub fn index_rebuilt(&self) -> bool {
+        self.rebuilt
     }
 
     /// The tar file.

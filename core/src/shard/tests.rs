@@ -215,21 +215,24 @@ fn an_unfinished_writer_leaves_only_a_tmp_file() {
     let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names, ["shard-000004.tar.tmp"]);
     assert!(!is_complete(dir.path(), 4));
-    assert!(list_shards(dir.path()).unwrap().is_empty());
+    let folder = ShardFolder::open(dir.path()).unwrap();
+    assert!(folder.readers.is_empty() && folder.skipped.is_empty(), "a .tmp is no shard: {folder:?}");
 }
 
 #[test]
-fn list_shards_is_sorted_and_is_complete_checks_the_pair() {
+fn folders_are_read_in_shard_order_and_is_complete_checks_the_pair() {
     let dir = tempfile::tempdir().unwrap();
     for i in [10, 2] {
         write_fixture(dir.path(), i);
     }
     std::fs::write(dir.path().join("notes.tar"), b"").unwrap();
-    let listed = list_shards(dir.path()).unwrap();
-    assert_eq!(listed, [dir.path().join(shard_name(2)), dir.path().join(shard_name(10))]);
+    let tars = |dir: &Path| -> Vec<_> {
+        ShardFolder::open(dir).unwrap().readers.iter().map(|r| r.tar_path().to_path_buf()).collect()
+    };
+    assert_eq!(tars(dir.path()), [dir.path().join(shard_name(2)), dir.path().join(shard_name(10))]);
     assert!(is_complete(dir.path(), 2) && is_complete(dir.path(), 10) && !is_complete(dir.path(), 3));
     std::fs::remove_file(dir.path().join(index_name(10))).unwrap();
-    assert_eq!(list_complete_shards(dir.path()).unwrap(), [dir.path().join(shard_name(2))]);
+    assert!(!is_complete(dir.path(), 10), "a tar without its index is not complete (a reader rebuilds it)");
     write_fixture(dir.path(), 10);
     // Rewriting a complete shard: until finish, the old pair stays complete.
     let writer = ShardWriter::create(dir.path(), 2, json!({})).unwrap();
@@ -237,4 +240,37 @@ fn list_shards_is_sorted_and_is_complete_checks_the_pair() {
     writer.finish().unwrap();
     assert!(is_complete(dir.path(), 2));
     assert!(ShardReader::open(&dir.path().join(shard_name(2))).unwrap().objects().is_empty());
+}
+
+#[test]
+fn a_folder_opens_its_readable_shards_rebuilds_missing_indexes_and_reports_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    for i in 0..4 {
+        write_fixture(dir.path(), i);
+    }
+    // 1: truncated, with its index; 2: index lost (rebuilt from the tar); 3: index lost and truncated;
+    // 5: an index whose tar is gone.
+    let cut = |i: usize| {
+        let tar = dir.path().join(shard_name(i));
+        let bytes = std::fs::read(&tar).unwrap();
+        std::fs::write(&tar, &bytes[..bytes.len() - 1536]).unwrap();
+    };
+    cut(1);
+    std::fs::remove_file(dir.path().join(index_name(2))).unwrap();
+    std::fs::remove_file(dir.path().join(index_name(3))).unwrap();
+    cut(3);
+    std::fs::copy(dir.path().join(index_name(0)), dir.path().join(index_name(5))).unwrap();
+    std::fs::write(dir.path().join("shard-000006.tar.tmp"), b"half").unwrap();
+    let folder = ShardFolder::open(dir.path()).unwrap();
+    let tars: Vec<_> = folder.readers.iter().map(|r| r.tar_path().to_path_buf()).collect();
+    assert_eq!(tars, [dir.path().join(shard_name(0)), dir.path().join(shard_name(2))]);
+    assert_eq!(folder.readers.iter().map(ShardReader::index_rebuilt).collect::<Vec<_>>(), [false, true]);
+    assert_eq!(folder.readers[1].objects(), folder.readers[0].objects(), "the rebuilt index has the same members");
+    let skipped: Vec<_> = folder.skipped.iter().map(|s| s.path.clone()).collect();
+    let want = [dir.path().join(shard_name(1)), dir.path().join(shard_name(3)), dir.path().join(index_name(5))];
+    assert_eq!(skipped, want);
+    assert!(folder.skipped[0].reason.contains("tar_bytes"), "{:?}", folder.skipped[0]);
+    assert!(folder.skipped[1].reason.contains("truncated"), "{:?}", folder.skipped[1]);
+    assert!(folder.skipped[2].reason.contains("without its tar"), "{:?}", folder.skipped[2]);
+    assert!(ShardFolder::open(&dir.path().join("nowhere")).is_err());
 }

@@ -19,6 +19,7 @@ use glam::DVec3;
 use latentfusion_core::shard::ShardError;
 use latentfusion_core::view::View;
 use latentfusion_core::{Camera, CameraError};
+use latentfusion_trainer::data::DataError;
 
 use crate::metrics::ContinuousSymmetry;
 
@@ -72,6 +73,9 @@ pub enum ReaderError {
     /// A shard could not be read.
     #[error(transparent)]
     Shard(#[from] ShardError),
+    /// A shard folder has no readable shard.
+    #[error(transparent)]
+    Shards(#[from] DataError),
     /// The dataset has no object with this id.
     #[error("{dataset}: no object with id {obj_id}")]
     NoSuchObject {

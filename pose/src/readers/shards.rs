@@ -6,15 +6,16 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec2};
 use latentfusion_core::Camera;
-use latentfusion_core::shard::{ShardReader, ViewPart, list_complete_shards, view_member};
+use latentfusion_core::shard::{ShardReader, ViewPart, view_member};
 use latentfusion_core::view::View;
+use latentfusion_trainer::data::open_shards;
 
 use super::{FrameRef, ObjectModel, PoseDataset, ReaderError, Role, bounding_diameter};
 
 /// The most points an object's model keeps.
 pub const MAX_MODEL_POINTS: usize = 2048;
 
-/// The complete shards of a folder. Objects are numbered from 1 in shard order, then tar order.
+/// The readable shards of a folder. Objects are numbered from 1 in shard order, then tar order.
 #[derive(Clone, Debug)]
 pub struct ShardDataset {
     dir: PathBuf,
@@ -24,9 +25,10 @@ pub struct ShardDataset {
 }
 
 impl ShardDataset {
-    /// Opens every complete shard of `dir`.
+    /// Opens every shard of `dir` (`latentfusion_trainer::data::open_shards`: a lost index is
+    /// rebuilt, an unreadable shard skipped with a warning).
     pub fn open(dir: &Path) -> Result<ShardDataset, ReaderError> {
-        let shards = list_complete_shards(dir)?.iter().map(|p| ShardReader::open(p)).collect::<Result<Vec<_>, _>>()?;
+        let shards = open_shards(dir)?.readers;
         let objects: Vec<_> =
             shards.iter().enumerate().flat_map(|(s, r)| r.objects().iter().map(move |o| (s, o.key.clone()))).collect();
         if objects.is_empty() {

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use latentfusion_core::hash::fnv1a;
-use latentfusion_core::shard::{ShardReader, list_complete_shards};
+use latentfusion_core::shard::{ShardFolder, ShardReader, SkippedShard};
 use latentfusion_core::{Intrinsics, seed};
 use rand::Rng;
 
@@ -23,10 +23,11 @@ struct ObjectRef {
     views: usize,
 }
 
-/// The objects of all complete shards of a directory, with the preprocessing settings.
+/// The objects of all readable shards of a directory, with the preprocessing settings.
 #[derive(Clone, Debug)]
 pub struct ShardDataset {
     shards: Arc<[ShardReader]>,
+    skipped: Arc<[SkippedShard]>,
     objects: Vec<ObjectRef>,
     config: DataConfig,
     backgrounds: Backgrounds,
@@ -55,16 +56,10 @@ pub struct Sample {
 }
 
 impl ShardDataset {
-    /// Opens every complete shard of `dir` (`shard-N.tar` with its index; others are skipped) with the
-    /// default [`DataConfig`].
+    /// Opens every shard of `dir` with [`open_shards`] (a lost index rebuilt, unreadable shards
+    /// skipped with a warning and kept in [`ShardDataset::skipped`]) with the default [`DataConfig`].
     pub fn open(dir: &Path) -> Result<ShardDataset, DataError> {
-        let mut shards = Vec::new();
-        for path in list_complete_shards(dir)? {
-            shards.push(ShardReader::open(&path)?);
-        }
-        if shards.is_empty() {
-            return Err(DataError::NoShards { dir: dir.to_path_buf() });
-        }
+        let ShardFolder { readers: shards, skipped } = open_shards(dir)?;
         let objects = shards
             .iter()
             .enumerate()
@@ -74,7 +69,12 @@ impl ShardDataset {
             .collect();
         let config = DataConfig::default();
         let backgrounds = Backgrounds::load(&config.augment.background)?;
-        Ok(ShardDataset { shards: shards.into(), objects, config, backgrounds })
+        Ok(ShardDataset { shards: shards.into(), skipped: skipped.into(), objects, config, backgrounds })
+    }
+
+    /// The shards of the folder that could not be read and were skipped, for the run's summary.
+    pub fn skipped(&self) -> &[SkippedShard] {
+        &self.skipped
     }
 
     /// The same objects with another configuration (checked; a background folder is listed).
@@ -189,6 +189,24 @@ impl ShardDataset {
     pub fn shard_paths(&self) -> Vec<PathBuf> {
         self.shards.iter().map(|r| r.tar_path().to_path_buf()).collect()
     }
+}
+
+/// Opens every shard of `dir` ([`ShardFolder`], docs/shards.md): a missing index is rebuilt from
+/// the tar, and every shard that cannot be read is skipped with a warning naming it and the reason
+/// (callers list [`ShardFolder::skipped`] in their summaries). A folder without a readable shard is
+/// an error.
+pub fn open_shards(dir: &Path) -> Result<ShardFolder, DataError> {
+    let folder = ShardFolder::open(dir)?;
+    for reader in folder.readers.iter().filter(|r| r.index_rebuilt()) {
+        tracing::warn!(shard = %reader.tar_path().display(), "index file missing: rebuilt from the tar");
+    }
+    for skipped in &folder.skipped {
+        tracing::warn!(shard = %skipped.path.display(), reason = %skipped.reason, "unreadable shard skipped");
+    }
+    if folder.readers.is_empty() {
+        return Err(DataError::NoShards { dir: dir.to_path_buf(), skipped: folder.skipped.len() });
+    }
+    Ok(folder)
 }
 
 /// Checks the values a config deserialiser cannot.
@@ -311,12 +329,21 @@ mod tests {
     }
 
     #[test]
-    fn incomplete_shards_are_skipped_and_bad_configs_rejected() {
+    fn a_lost_index_is_rebuilt_unreadable_shards_are_skipped_and_bad_configs_rejected() {
         let dir = tempfile::tempdir().unwrap();
-        fixtures::write_dataset(dir.path(), 2, 1, 2);
+        fixtures::write_dataset(dir.path(), 3, 1, 2);
+        // Shard 1 lost its index (rebuilt from the tar); shard 2 is truncated (skipped and reported).
         std::fs::remove_file(dir.path().join("shard-000001.json")).unwrap();
+        let tar = dir.path().join("shard-000002.tar");
+        let bytes = std::fs::read(&tar).unwrap();
+        std::fs::write(&tar, &bytes[..bytes.len() / 2]).unwrap();
         let ds = ShardDataset::open(dir.path()).unwrap();
-        assert_eq!((ds.len(), ds.shard_paths().len()), (1, 1));
+        assert_eq!((ds.len(), ds.key(1), ds.shard_paths().len()), (2, "s1o0", 2));
+        assert_eq!(ds.skipped().len(), 1);
+        assert_eq!(ds.skipped()[0].path, tar);
+        assert!(ds.skipped()[0].reason.contains("tar_bytes"), "{:?}", ds.skipped());
+        let (train, held) = ds.split(Holdout::Count(1), 0).unwrap();
+        assert_eq!((train.skipped(), held.skipped()), (ds.skipped(), ds.skipped()), "a split keeps the list");
         let empty = tempfile::tempdir().unwrap();
         assert!(matches!(ShardDataset::open(empty.path()), Err(DataError::NoShards { .. })));
         let mut bad = config(true, 1, 1);

@@ -27,7 +27,7 @@ pub use batch::{Batch, BatchTensors, ViewArrays, ViewTensors};
 pub use crop::{
     CropError, CroppedView, DEPTH_EPS, DEPTH_RADIUS, NetView, ViewCamera, masked_depth, normalize_depth, zoom,
 };
-pub use dataset::{Holdout, Sample, ShardDataset, load_cropped_view};
+pub use dataset::{Holdout, Sample, ShardDataset, load_cropped_view, open_shards};
 pub use loader::{DataCursor, Loader, Share, build_batch, build_share};
 pub use masks::MaskNoise;
 pub use planar::{Filter, Planar, resample};
@@ -77,11 +77,13 @@ pub enum DataError {
     /// A shard could not be listed, opened or read.
     #[error(transparent)]
     Shard(#[from] ShardError),
-    /// The directory holds no complete shard.
-    #[error("dataset {dir}: no complete shards (shard-N.tar with its shard-N.json index)")]
+    /// The directory holds no readable shard.
+    #[error("dataset {dir}: no readable shard-N.tar ({skipped} unreadable ones skipped, see the warnings)")]
     NoShards {
         /// The dataset directory.
         dir: PathBuf,
+        /// How many shards could not be read.
+        skipped: usize,
     },
     /// An object has fewer views than a sample needs.
     #[error("shard {shard}: object `{key}` has {views} views, but {needed} distinct views (input + target) are needed")]

@@ -16,11 +16,11 @@ use std::path::{Path, PathBuf};
 use burn::module::Module;
 use burn::store::{ModuleRecord, ModuleSnapshot, PyTorchToBurnAdapter, SafetensorsStore};
 use burn::tensor::Device;
-use latentfusion_core::shard::{ShardReader, list_complete_shards};
+use latentfusion_core::shard::{ShardReader, SkippedShard};
 
 use super::EvalError;
 use crate::config::LatentFusionConfig;
-use crate::data::{CroppedView, DataError, load_cropped_view};
+use crate::data::{CroppedView, DataError, load_cropped_view, open_shards};
 use crate::latentfusion::LatentFusion;
 use crate::train::{Checkpoints, RunConfig};
 
@@ -137,27 +137,33 @@ pub struct EvalObject {
     pub views: Vec<CroppedView>,
 }
 
-/// The objects of every complete shard of a folder, in shard order.
+/// The objects of a shard or of the readable shards of a folder, in shard order.
 #[derive(Debug)]
 pub struct ObjectSource {
     readers: Vec<ShardReader>,
+    skipped: Vec<SkippedShard>,
     objects: Vec<(usize, String)>,
 }
 
 impl ObjectSource {
-    /// Opens the complete shards of `dir`.
-    pub fn open(dir: &Path) -> Result<ObjectSource, EvalError> {
-        let readers = list_complete_shards(dir)
-            .map_err(DataError::from)?
-            .iter()
-            .map(|p| ShardReader::open(p).map_err(DataError::from))
-            .collect::<Result<Vec<_>, _>>()?;
-        if readers.is_empty() {
-            return Err(DataError::NoShards { dir: dir.into() }.into());
-        }
+    /// Opens one shard (a `shard-N.tar` or its index), which must be readable, or every shard of a
+    /// folder with [`open_shards`]: a lost index is rebuilt, an unreadable shard skipped with a
+    /// warning and kept in [`ObjectSource::skipped`].
+    pub fn open(path: &Path) -> Result<ObjectSource, EvalError> {
+        let (readers, skipped) = if path.is_dir() {
+            let folder = open_shards(path)?;
+            (folder.readers, folder.skipped)
+        } else {
+            (vec![ShardReader::open(path).map_err(DataError::from)?], Vec::new())
+        };
         let objects =
             readers.iter().enumerate().flat_map(|(s, r)| r.objects().iter().map(move |o| (s, o.key.clone()))).collect();
-        Ok(ObjectSource { readers, objects })
+        Ok(ObjectSource { readers, skipped, objects })
+    }
+
+    /// The shards of the folder that could not be read.
+    pub fn skipped(&self) -> &[SkippedShard] {
+        &self.skipped
     }
 
     /// Number of objects.

@@ -9,6 +9,7 @@ use std::path::Path;
 
 use image::{ImageFormat, Rgb, RgbImage};
 use latentfusion_core::fsutil::write_atomic;
+use latentfusion_core::shard::SkippedShard;
 use serde::Serialize;
 
 use super::EvalError;
@@ -60,15 +61,24 @@ pub struct Report {
     pub per_object: Vec<ObjectReport>,
     /// The weights evaluated.
     pub checkpoint: String,
-    /// The shard folder.
+    /// The shard folder (or shard).
     pub data: String,
+    /// The shards of the folder that could not be read (truncated, a bad index, ...) and were skipped.
+    pub skipped_shards: Vec<SkippedShard>,
     /// Crop side S of the model.
     pub image_size: usize,
 }
 
 impl Report {
-    /// The report of these objects (means of their means).
-    pub fn new(per_object: Vec<ObjectReport>, ref_views: usize, checkpoint: &Path, data: &Path, size: usize) -> Report {
+    /// The report of these objects (means of their means) of the shards in `data` (`skipped` could not be read).
+    pub fn new(
+        per_object: Vec<ObjectReport>,
+        ref_views: usize,
+        checkpoint: &Path,
+        data: &Path,
+        skipped: &[SkippedShard],
+        size: usize,
+    ) -> Report {
         let mean = |f: fn(&ObjectReport) -> Metrics| Metrics::mean(&per_object.iter().map(f).collect::<Vec<_>>());
         Report {
             model: mean(|o| o.model),
@@ -80,6 +90,7 @@ impl Report {
             },
             checkpoint: checkpoint.display().to_string(),
             data: data.display().to_string(),
+            skipped_shards: skipped.to_vec(),
             image_size: size,
             per_object,
         }
@@ -180,8 +191,15 @@ mod tests {
 
     #[test]
     fn report_json_has_the_documented_keys_and_means() {
-        let report =
-            Report::new(vec![object("a", 0.1, 0.2), object("b", 0.3, 0.4)], 2, Path::new("run"), Path::new("d"), 32);
+        let skipped = [SkippedShard { path: "d/shard-000001.tar".into(), reason: "truncated".into() }];
+        let report = Report::new(
+            vec![object("a", 0.1, 0.2), object("b", 0.3, 0.4)],
+            2,
+            Path::new("run"),
+            Path::new("d"),
+            &skipped,
+            32,
+        );
         let json = serde_json::to_value(&report).unwrap();
         assert!((json["depth_l1"].as_f64().unwrap() - 0.2).abs() < 1e-12);
         assert!((json["mask_iou"].as_f64().unwrap() - 0.8).abs() < 1e-12);
@@ -189,6 +207,8 @@ mod tests {
         assert!((json["baselines"]["sphere"]["depth_l1"].as_f64().unwrap() - 0.3).abs() < 1e-12);
         assert!((json["baselines"]["nearest_view"]["mask_iou"].as_f64().unwrap() - 0.5).abs() < 1e-12);
         assert_eq!(json["per_object"][1]["key"], "b");
+        assert_eq!(json["skipped_shards"][0]["path"], "d/shard-000001.tar");
+        assert_eq!(json["skipped_shards"][0]["reason"], "truncated");
         assert!((json["per_object"][1]["depth_l1"].as_f64().unwrap() - 0.3).abs() < 1e-12);
     }
 

@@ -64,7 +64,7 @@ pub fn eval_recon(options: &EvalOptions) -> Result<Report, EvalError> {
         }
     }
     std::fs::create_dir_all(&options.out).map_err(|source| EvalError::Io { path: options.out.clone(), source })?;
-    let report = Report::new(per_object, options.ref_views, &loaded.weights, &options.data, size);
+    let report = Report::new(per_object, options.ref_views, &loaded.weights, &options.data, source.skipped(), size);
     report.write(&options.out)?;
     write_png(&predictions_grid(&rows, size), &options.out.join("predictions.png"))?;
     Ok(report)
@@ -205,25 +205,35 @@ mod tests {
         }
     }
 
+    /// A smoke network (seed 7) exported to `dir/model.safetensors` with `dir/config.json`.
+    fn export(dir: &Path) -> LatentFusion {
+        let model = init_model(&smoke(), 7, &Device::flex()).unwrap();
+        std::fs::create_dir_all(dir).unwrap();
+        export_safetensors(&model, &dir.join("model.safetensors")).unwrap();
+        let config = RunConfig { model: smoke(), train: TrainConfig::default() };
+        std::fs::write(dir.join("config.json"), serde_json::to_vec(&config).unwrap()).unwrap();
+        model
+    }
+
+    fn options(checkpoint: &Path, data: &Path, out: &Path) -> EvalOptions {
+        EvalOptions {
+            checkpoint: checkpoint.into(),
+            config: None,
+            data: data.into(),
+            out: out.into(),
+            ref_views: 2,
+            objects: None,
+        }
+    }
+
     #[test]
     fn eval_recon_loads_an_export_and_writes_report_and_grid() {
         let tmp = tempfile::tempdir().unwrap();
         let (data, model_dir, out) = (tmp.path().join("data"), tmp.path().join("model"), tmp.path().join("out"));
         write_spheres(&data, &smoke(), 2, 5);
         let device = Device::flex();
-        let model = init_model(&smoke(), 7, &device).unwrap();
-        std::fs::create_dir_all(&model_dir).unwrap();
-        export_safetensors(&model, &model_dir.join("model.safetensors")).unwrap();
-        let config = RunConfig { model: smoke(), train: TrainConfig::default() };
-        std::fs::write(model_dir.join("config.json"), serde_json::to_vec(&config).unwrap()).unwrap();
-        let options = EvalOptions {
-            checkpoint: model_dir.join("model.safetensors"),
-            config: None,
-            data: data.clone(),
-            out: out.clone(),
-            ref_views: 2,
-            objects: None,
-        };
+        let model = export(&model_dir);
+        let options = options(&model_dir.join("model.safetensors"), &data, &out);
         let report = eval_recon(&options).unwrap();
         assert_eq!((report.objects, report.ref_views, report.per_object.len()), (2, 2, 2));
         // The loaded weights are the exported ones: the same metrics as the model in memory.
@@ -237,6 +247,27 @@ mod tests {
         // The run directory of the export works too, and one object can be picked.
         let first = eval_recon(&EvalOptions { checkpoint: model_dir, objects: Some(1), ..options }).unwrap();
         assert_eq!((first.objects, &first.per_object[0]), (1, &report.per_object[0]));
+    }
+
+    #[test]
+    fn a_lost_index_is_rebuilt_and_unreadable_shards_are_skipped_in_a_folder_but_not_alone() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (data, model_dir, out) = (tmp.path().join("data"), tmp.path().join("model"), tmp.path().join("out"));
+        export(&model_dir);
+        write_spheres(&data, &smoke(), 2, 5);
+        std::fs::remove_file(data.join("shard-000000.json")).unwrap();
+        let tar = std::fs::read(data.join("shard-000000.tar")).unwrap();
+        let truncated = data.join("shard-000001.tar");
+        std::fs::write(&truncated, &tar[..tar.len() / 2]).unwrap();
+        let report = eval_recon(&options(&model_dir, &data, &out)).unwrap();
+        assert_eq!((report.objects, report.skipped_shards.len()), (2, 1), "{:?}", report.skipped_shards);
+        assert_eq!(report.skipped_shards[0].path, truncated);
+        assert!(report.skipped_shards[0].reason.contains("truncated"), "{:?}", report.skipped_shards);
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        assert_eq!(json["skipped_shards"][0]["path"].as_str(), truncated.to_str());
+        // Pointed at that shard alone: an error naming it.
+        let err = eval_recon(&options(&model_dir, &truncated, &out)).unwrap_err().to_string();
+        assert!(err.contains("shard-000001.tar") && err.contains("truncated"), "{err}");
     }
 
     #[test]
