@@ -14,6 +14,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use crate::config::{GenerateConfig, Mode};
+use crate::fingerprint::{FingerprintError, GENERATOR, check_folder, fingerprint};
 use crate::mesh::{MeshError, TriMesh, discover_meshes, load_mesh, mesh_id};
 use crate::render::{Object, RenderSettings, render_counted};
 use crate::scene::{sample_lights, sample_materials, sample_pose, uniform, view_camera};
@@ -32,6 +33,9 @@ pub enum JobError {
     /// The texture folder could not be used.
     #[error(transparent)]
     Textures(#[from] TextureError),
+    /// The output folder holds shards of another dataset.
+    #[error(transparent)]
+    Fingerprint(#[from] FingerprintError),
     /// Writing the summary failed.
     #[error("{path}: {source}")]
     Io {
@@ -94,6 +98,8 @@ pub struct Job {
     source: Source,
     textures: TextureLibrary,
     progress: bool,
+    /// What decides the shards' bytes (docs/shards.md).
+    fingerprint: String,
 }
 
 impl Job {
@@ -115,7 +121,8 @@ impl Job {
             None => TextureLibrary::procedural(),
             Some(dir) => TextureLibrary::from_dir(dir)?,
         };
-        Ok(Job { cfg, out: out.to_path_buf(), worker, source, textures, progress })
+        let fingerprint = fingerprint(&cfg)?;
+        Ok(Job { cfg, out: out.to_path_buf(), worker, source, textures, progress, fingerprint })
     }
 
     /// The shard files this worker owns and that are not complete yet.
@@ -129,9 +136,11 @@ impl Job {
         shard * per..((shard + 1) * per).min(self.cfg.objects)
     }
 
-    /// Writes every pending shard, then `summary-I-of-N.json` in the output folder.
+    /// Writes every pending shard, then `summary-I-of-N.json` in the output folder. A folder with
+    /// complete shards of another dataset (another fingerprint) is an error, and nothing is written.
     pub fn run(&self) -> Result<Summary, JobError> {
         let start = Instant::now();
+        check_folder(&self.out, &self.cfg, &self.fingerprint)?;
         let owned = (0..self.cfg.num_shard_files()).filter(|&s| self.worker.owns(s)).count();
         let pending = self.pending_shards();
         let mut summary = Summary { shards_skipped: owned - pending.len(), ..Default::default() };
@@ -169,12 +178,12 @@ impl Job {
     fn write_shard(&self, s: usize, bar: &ProgressBar, summary: &mut Summary) -> Result<(), JobError> {
         let shard_seed = seed::derive(self.cfg.seed, &[s as u64]);
         let meta = json!({
-            "generator": concat!("latentfusion-generator ", env!("CARGO_PKG_VERSION")),
+            "generator": GENERATOR,
             "seed": self.cfg.seed,
             "shard_seed": shard_seed,
             "config": self.cfg,
         });
-        let mut writer = ShardWriter::create(&self.out, s, meta)?;
+        let mut writer = ShardWriter::create(&self.out, s, meta)?.with_fingerprint(self.fingerprint.clone());
         for g in self.shard_objects(s) {
             match self.render_object(shard_seed, g, bar, &mut summary.rays) {
                 Ok((key, object_json, views)) => {
@@ -289,5 +298,48 @@ fn check_masks(views: &[View]) -> Result<(), String> {
             empty.len(),
             views.len()
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::CameraConfig;
+
+    /// 2 procedural objects in 2 shards, one 32 × 24 view each.
+    fn tiny() -> GenerateConfig {
+        let camera = CameraConfig { width: 32, height: 24, fx: 30.0, fy: 30.0, cx: 16.0, cy: 12.0 };
+        GenerateConfig { objects: 2, objects_per_shard: 1, views: 1, camera, ..GenerateConfig::default() }
+    }
+
+    fn run(cfg: GenerateConfig, out: &Path) -> Result<Summary, JobError> {
+        Job::new(cfg, out, Worker::SOLE, false)?.run()
+    }
+
+    #[test]
+    fn a_rerun_resumes_only_the_same_dataset() {
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(run(tiny(), dir.path()).unwrap().shards_written, 2);
+        let again = run(tiny(), dir.path()).unwrap();
+        assert_eq!((again.shards_written, again.shards_skipped), (0, 2), "the same config resumes");
+        for other in [
+            GenerateConfig { seed: 1, ..tiny() },
+            GenerateConfig { views: 2, ..tiny() },
+            GenerateConfig { mode: Mode::Crop, ..tiny() },
+        ] {
+            let (theirs, ours) = (fingerprint(&tiny()).unwrap(), fingerprint(&other).unwrap());
+            let err = run(other, dir.path()).unwrap_err().to_string();
+            assert!(err.contains("shard-000000.json") && err.contains(&theirs) && err.contains(&ours), "{err}");
+        }
+        // A shard written before fingerprints cannot be checked: the same error.
+        let index_path = dir.path().join("shard-000001.json");
+        let mut index: serde_json::Value = serde_json::from_slice(&std::fs::read(&index_path).unwrap()).unwrap();
+        index.as_object_mut().unwrap().remove("fingerprint");
+        std::fs::write(&index_path, index.to_string()).unwrap();
+        let err = run(tiny(), dir.path()).unwrap_err().to_string();
+        assert!(err.contains("shard-000001.json") && err.contains("none"), "{err}");
+        // A tar that lost its index is rewritten, whatever wrote it.
+        std::fs::remove_file(&index_path).unwrap();
+        assert_eq!(run(tiny(), dir.path()).unwrap().shards_written, 1);
     }
 }

@@ -7,6 +7,7 @@
 
 pub mod bsdf;
 pub mod config;
+pub mod fingerprint;
 pub mod job;
 pub mod mesh;
 pub mod microfacet;

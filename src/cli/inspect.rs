@@ -37,6 +37,9 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     if reader.index_rebuilt() {
         println!("index file missing: rebuilt from the tar headers");
     }
+    if let Some(fingerprint) = &reader.index().fingerprint {
+        println!("fingerprint {fingerprint}");
+    }
     println!("{:<36} {:>5} {:>9} {:>9}  source", "key", "views", "diameter", "triangles");
     for o in objects {
         let meta = reader.read_object_json(&o.key)?;

@@ -129,6 +129,10 @@ pub struct ShardIndex {
     pub objects: Vec<ObjectEntry>,
     /// Caller-supplied metadata (seed, config, generator version); null when rebuilt from the tar.
     pub meta: serde_json::Value,
+    /// What decides the shard's bytes, as the writer names it (docs/shards.md); `None` when rebuilt
+    /// from the tar or written before the field existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fingerprint: Option<String>,
 }
 
 impl ShardIndex {
@@ -205,6 +209,7 @@ impl ShardIndex {
             tar_bytes,
             objects,
             meta: serde_json::Value::Null,
+            fingerprint: None,
         };
         index.check(tar_path)?;
         Ok(index)

@@ -34,6 +34,7 @@ pub struct ShardWriter {
     dir: PathBuf,
     shard: usize,
     meta: serde_json::Value,
+    fingerprint: Option<String>,
     tmp: PathBuf,
     builder: tar::Builder<BufWriter<File>>,
     position: u64,
@@ -51,12 +52,19 @@ impl ShardWriter {
             dir: dir.to_path_buf(),
             shard: index,
             meta,
+            fingerprint: None,
             tmp,
             builder: tar::Builder::new(BufWriter::new(file)),
             position: 0,
             objects: Vec::new(),
             keys: HashSet::new(),
         })
+    }
+
+    /// Records `fingerprint` in the index: a name of everything that decides the shard's bytes
+    /// (docs/shards.md), which a resuming writer compares with its own.
+    pub fn with_fingerprint(self, fingerprint: String) -> ShardWriter {
+        ShardWriter { fingerprint: Some(fingerprint), ..self }
     }
 
     /// Appends one object: `<key>.object.json`, then the four members of each view in order.
@@ -144,6 +152,7 @@ impl ShardWriter {
             tar_bytes,
             objects: self.objects,
             meta: self.meta,
+            fingerprint: self.fingerprint,
         };
         write_atomically(&summary.index, &index)?;
         Ok(summary)
