@@ -62,7 +62,7 @@ pub fn any_rank(flag: bool, group: &dyn ProcessGroup) -> bool {
 /// Sums every parameter's gradient over the group; a parameter without a gradient on this rank
 /// contributes zeros.
 pub fn all_reduce_grads(model: &LatentFusion, mut grads: GradientsParams, group: &dyn ProcessGroup) -> GradientsParams {
-    let mut flatten = Flatten { grads: &mut grads, flat: Vec::new() };
+    let mut flatten = Flatten { grads: &mut grads, flat: Vec::with_capacity(model.num_params()) };
     model.visit(&mut flatten);
     let mut flat = flatten.flat;
     group.sum_f32(&mut flat);
