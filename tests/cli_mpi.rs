@@ -151,6 +151,33 @@ fn ranks_of(parent: u32) -> Vec<(u32, String)> {
     pids.filter(|&p| parent_of(p) == Some(parent)).filter_map(|p| Some((p, rank_of(p)?))).collect()
 }
 
+/// Starts 2 ranks on a long run, sends `signal` to rank 1 once checkpoint 4 exists, and returns
+/// mpirun's exit status (within 60 s of the signal) and its stdout.
+fn signal_rank_1(config: &Path, data: &Path, run: &Path, signal: &str) -> (std::process::ExitStatus, String) {
+    let mut c = mpirun(2);
+    train_args(&mut c, config, data, run, 10_000);
+    let mut job = c.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    let checkpoints = Checkpoints::new(run, 2);
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while checkpoints.latest().ok().flatten().is_none_or(|s| s.step < 4) {
+        assert!(Instant::now() < deadline, "no checkpoint at step 4 within 2 minutes");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let (rank1, _) = ranks_of(job.id()).into_iter().find(|(_, r)| r == "1").expect("rank 1 is a child of mpirun");
+    Command::new("kill").args([signal, &rank1.to_string()]).status().unwrap();
+    let signalled = Instant::now();
+    let status = loop {
+        if let Some(status) = job.try_wait().unwrap() {
+            break status;
+        }
+        assert!(signalled.elapsed() < Duration::from_secs(60), "mpirun still running 60 s after {signal}");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut job.stdout.take().unwrap(), &mut stdout).unwrap();
+    (status, stdout)
+}
+
 #[test]
 fn a_killed_rank_ends_the_job_and_the_run_resumes_from_its_last_checkpoint() {
     if !mpirun_available() {
@@ -159,27 +186,9 @@ fn a_killed_rank_ends_the_job_and_the_run_resumes_from_its_last_checkpoint() {
     let tmp = tempfile::tempdir().unwrap();
     let (data, config, run) = (tmp.path().join("data"), config(tmp.path(), 2), tmp.path().join("run"));
     ok(bin().args(["generate", "--config", "configs/smoke.toml", "--out"]).arg(&data).output().unwrap());
-    let mut c = mpirun(2);
-    train_args(&mut c, &config, &data, &run, 10_000);
-    let mut job = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let checkpoints = Checkpoints::new(&run, 2);
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while checkpoints.latest().ok().flatten().is_none_or(|s| s.step < 4) {
-        assert!(Instant::now() < deadline, "no checkpoint at step 4 within 2 minutes");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let (victim, _) = ranks_of(job.id()).into_iter().find(|(_, r)| r == "1").expect("rank 1 is a child of mpirun");
-    Command::new("kill").args(["-KILL", &victim.to_string()]).status().unwrap();
-    let killed = Instant::now();
-    let status = loop {
-        if let Some(status) = job.try_wait().unwrap() {
-            break status;
-        }
-        assert!(killed.elapsed() < Duration::from_secs(60), "mpirun still running 60 s after a rank was killed");
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let (status, _) = signal_rank_1(&config, &data, &run, "-KILL");
     assert!(!status.success(), "mpirun exited 0 after a rank was killed");
-    let last = checkpoints.latest().unwrap().expect("a checkpoint survives").step;
+    let last = Checkpoints::new(&run, 2).latest().unwrap().expect("a checkpoint survives").step;
     let text = ok(one_process(&config, &data, &run, last + 2, &["--resume"]));
     assert!(text.contains(&format!("steps {last}..{}", last + 2)), "{text}");
 }
@@ -195,28 +204,9 @@ fn a_signal_on_one_rank_and_a_diverging_loss_stop_every_rank_at_the_same_step() 
 
     // SIGTERM (a scheduler's pre-emption) to rank 1 alone: both stop after the same step, rank 0
     // saves a checkpoint there, and the job exits non-zero.
-    let mut c = mpirun(2);
-    train_args(&mut c, &config, &data, &run, 10_000);
-    let mut job = c.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
-    let checkpoints = Checkpoints::new(&run, 2);
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while checkpoints.latest().ok().flatten().is_none_or(|s| s.step < 2) {
-        assert!(Instant::now() < deadline, "no checkpoint at step 2 within 2 minutes");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let (rank1, _) = ranks_of(job.id()).into_iter().find(|(_, r)| r == "1").expect("rank 1 is a child of mpirun");
-    Command::new("kill").args(["-TERM", &rank1.to_string()]).status().unwrap();
-    let signalled = Instant::now();
-    let status = loop {
-        if let Some(status) = job.try_wait().unwrap() {
-            break status;
-        }
-        assert!(signalled.elapsed() < Duration::from_secs(60), "mpirun still running 60 s after SIGTERM");
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    let mut stdout = String::new();
-    std::io::Read::read_to_string(&mut job.stdout.take().unwrap(), &mut stdout).unwrap();
+    let (status, stdout) = signal_rank_1(&config, &data, &run, "-TERM");
     assert!(!status.success() && stdout.contains("interrupted: steps 0.."), "{status}: {stdout}");
+    let checkpoints = Checkpoints::new(&run, 2);
     let last = losses(&run).last().expect("steps were logged").0;
     assert_eq!(checkpoints.latest().unwrap().unwrap().step, last, "a checkpoint at the step where both stopped");
 
