@@ -78,6 +78,19 @@ fn workers_from_flags_and_schedulers_partition_the_same_dataset() {
 }
 
 #[test]
+fn logs_on_a_pipe_carry_no_colour_codes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = generate(&tmp.path().join("d"), &["--objects", "1", "--views", "1"])
+        .env("RUST_LOG", "info")
+        .env_remove("NO_COLOR")
+        .output();
+    let out = out.unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && err.contains("generating"), "{err}");
+    assert!(!err.contains('\x1b'), "ANSI escapes in piped logs: {err:?}");
+}
+
+#[test]
 fn inspect_lists_objects_and_writes_a_contact_sheet() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("d");

@@ -12,6 +12,8 @@ mod render;
 mod scale;
 mod train;
 
+use std::io::IsTerminal;
+
 use clap::{Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
@@ -53,7 +55,8 @@ pub enum Command {
     Metrics(metrics::MetricsArgs),
 }
 
-/// Structured logs on stderr (tracing).
+/// Structured logs on stderr (tracing), coloured only when stderr is a terminal (a log file or a
+/// pipe gets plain text) and NO_COLOR is unset or empty.
 pub fn init_logging(verbose: u8, quiet: bool) {
     let level = match (quiet, verbose) {
         (true, _) => "warn",
@@ -62,7 +65,8 @@ pub fn init_logging(verbose: u8, quiet: bool) {
         _ => "debug",
     };
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(level));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).init();
     QUIET.set(quiet).ok();
 }
 
