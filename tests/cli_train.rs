@@ -1,5 +1,5 @@
 //! End-to-end test of `latentfusion train` as the README runs it: generate the smoke dataset,
-//! train configs/smoke.toml on it, check that it learns (issue 3 §6: the mean loss of the last
+//! train configs/smoke.toml on it, check that it learns (the mean loss of the last
 //! 10% of steps below 0.7× the first 10%), the run directory, and `--resume`.
 
 use std::path::Path;
@@ -7,6 +7,8 @@ use std::process::Output;
 
 mod common;
 use common::{bin, ok};
+#[path = "common/slow.rs"]
+mod slow;
 
 fn train(data: &Path, run: &Path, extra: &[&str]) -> Output {
     let mut c = bin();
@@ -29,6 +31,9 @@ fn losses(run: &Path) -> Vec<f64> {
 
 #[test]
 fn smoke_config_learns_and_resumes() {
+    if !slow::slow_tests_enabled("smoke_config_learns_and_resumes") {
+        return;
+    }
     let tmp = tempfile::tempdir().unwrap();
     let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
     ok(bin().args(["generate", "--config", "configs/smoke.toml", "--out"]).arg(&data).output().unwrap());

@@ -4,6 +4,8 @@
 
 #[path = "support/raytracer.rs"]
 mod raytracer;
+#[path = "../../tests/common/slow.rs"]
+mod slow;
 
 use glam::Vec3;
 use latentfusion_core::rotation::{angular_distance, random_rotation};
@@ -77,6 +79,9 @@ fn test_config() -> CoarseConfig {
 
 #[test]
 fn recovers_known_poses_of_asymmetric_objects() {
+    if !slow::slow_tests_enabled("recovers_known_poses_of_asymmetric_objects") {
+        return;
+    }
     let tracers: Vec<RayTracer> = (0..5).map(tracer).collect();
     let jobs: Vec<(u64, u64)> = (0..5).flat_map(|o| (0..10).map(move |p| (o, p))).collect();
     let errors: Vec<(f32, f32)> = jobs

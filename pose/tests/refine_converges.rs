@@ -3,6 +3,8 @@
 //! mask = hit probability > ½, depth = D̂·M̂ as the depth loss compares it), then 12 candidates
 //! perturbed by 10–15° and 0.05–0.1 units are refined with the `adam_slow` preset against it.
 
+#[path = "../../tests/common/slow.rs"]
+mod slow;
 #[path = "support/soft_volume.rs"]
 mod soft_volume;
 
@@ -40,6 +42,9 @@ fn perturbed(truth: &Rigid, n: usize, seed_value: u64) -> Vec<Candidate> {
 
 #[test]
 fn refinement_converges_from_perturbed_poses_through_a_differentiable_test_renderer() {
+    if !slow::slow_tests_enabled("refinement_converges_from_perturbed_poses_through_a_differentiable_test_renderer") {
+        return;
+    }
     let renderer = SoftVolume::new(32, 15.2); // crops of 195 px (±0.5 units) at depth 2.5
     let truth = Rigid::from_quat(random_rotation(&mut seed::rng(3, &[1])), Vec3::new(0.04, -0.03, 2.5));
     let query = renderer.query(K, truth);
