@@ -1,4 +1,4 @@
-//! The zoom viewport (latentfusion-notes §0, original `Camera.zoom`): a square box of side S·d'/z in
+//! The zoom viewport (original `Camera.zoom`): a square box of side S·d'/z in
 //! full-frame pixels, centred on the projection of the object origin.
 
 use glam::Vec3;

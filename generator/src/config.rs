@@ -1,5 +1,5 @@
 //! The `[generate]` section of a scale's TOML config (configs/*.toml). Defaults are the original
-//! code's settings (latentfusion-notes §3.1); unknown keys are errors naming the file and the key.
+//! code's settings; unknown keys are errors naming the file and the key.
 
 use std::path::{Path, PathBuf};
 

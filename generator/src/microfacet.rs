@@ -3,7 +3,7 @@
 //! Fresnel and the roughness parameters LatentFusion randomises.
 //!
 //! The paper's text says Beckmann; the released LatentFusion code actually shades with pyrender's
-//! GGX (rendering-notes §2.4). We implement the paper's Beckmann with α = r², r as LatentFusion's
+//! GGX. We implement the paper's Beckmann with α = r², r as LatentFusion's
 //! roughness, which keeps the same random ranges.
 
 use glam::{Vec2, Vec3};
@@ -122,8 +122,8 @@ pub fn alpha_from_blinn_phong(n: f32) -> f32 {
     (2.0 / (n + 2.0)).sqrt()
 }
 
-/// LatentFusion roughness r = (2/(n+2))^¼ over the 100 MERL Blinn-Phong exponents: min, median, max
-/// (rendering-notes §2.4). α = r².
+/// LatentFusion roughness r = (2/(n+2))^¼ over the 100 MERL Blinn-Phong exponents: min, median, max.
+/// α = r².
 pub const MERL_ROUGHNESS_QUANTILES: [f32; 3] = [0.064, 0.305, 0.903];
 
 /// Draws a Beckmann α like LatentFusion's MERL Blinn-Phong table, reconstructed from its quantiles.
@@ -183,7 +183,7 @@ mod tests {
 
     #[test]
     fn matches_mitsuba_reference_values() {
-        // rendering-notes §2.2: mi.MicrofacetDistribution(Beckmann, 0.3) eval, exact-erf G1.
+        // Mitsuba 3's mi.MicrofacetDistribution(Beckmann, 0.3) eval, exact-erf G1.
         let b = Beckmann::new(0.3);
         let close = |x: f32, y: f32| (x - y).abs() < 2e-6 * y.max(1.0);
         assert!(close(b.d(Vec3::Z), 3.536777), "{}", b.d(Vec3::Z));

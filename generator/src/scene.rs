@@ -1,4 +1,4 @@
-//! Scene randomisation (latentfusion-notes §3.1): per component a random material, per view a random
+//! Scene randomisation: per component a random material, per view a random
 //! object pose that keeps the object in frame and 3 to 8 coloured point lights around it. Every
 //! draw takes an explicit RNG, so a scene is a pure function of its seed.
 

@@ -1,6 +1,6 @@
 //! The `[pose]` section of a config file: `[pose.coarse]` (cross-entropy search) and `[pose.refine]`
 //! (gradient refinement), plus the number of reference views. configs/pose/*.toml ship the original's
-//! recipes (latentfusion-notes §4); a scale's own config (configs/smoke.toml, …) may carry one too.
+//! recipes; a scale's own config (configs/smoke.toml, …) may carry one too.
 
 use std::path::{Path, PathBuf};
 

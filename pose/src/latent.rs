@@ -1,6 +1,6 @@
 //! The latent object Ψ (paper §4 "Latent object", original `recon/inference.py:
 //! LatentFusionModel.build_latent_object`): reference views chosen by farthest-point sampling of their
-//! camera positions from view 0 (latentfusion-notes §5), scaled to object units, zoomed and normalised
+//! camera positions from view 0, scaled to object units, zoomed and normalised
 //! exactly like the trainer's evaluation, and encoded once by the network. It is saved as one file
 //! ([`LatentObject::save`]), drawn from any pose by the [`NetworkRenderer`], and compared with the
 //! autoencoded query by the [`LatentLoss`] of the refinement.

@@ -22,7 +22,7 @@ pub fn resolve_checkpoint(given: Option<PathBuf>) -> anyhow::Result<PathBuf> {
     candidates.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
         anyhow::anyhow!(
             "no --checkpoint given, ${MODEL_VARIABLE} unset and no default model at {} or {}: pass --checkpoint \
-             (a run directory or a .safetensors export) or train one (README, \"Training\")",
+             (a run directory or a .safetensors export) or train one (docs/cli.md, \"latentfusion train\")",
             candidates[0].display(),
             candidates[1].display()
         )

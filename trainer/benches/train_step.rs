@@ -1,4 +1,4 @@
-//! Training step time of the LatentFusion network (issue 3 §7): Burn on Flex (CPU) against the same
+//! Training step time of the LatentFusion network: Burn on Flex (CPU) against the same
 //! architecture in PyTorch (scripts/bench_train_torch.py), side by side in one run at the same thread
 //! count, with peak memory and an optional per-stage profile. One step is the trainer's own
 //! (`batch_gradients` + Adam): encode V_in input views, render V_out target views, L1 depth + BCE mask

@@ -1,6 +1,6 @@
 //! The LatentFusion model configuration (the `[model]` section of `configs/*.toml`) and its presets:
-//! the original's train.sh @256 and train_reconstruct.py defaults @128 (notes §1.2), and two small
-//! CPU configs. Every sub-network is given by the original's block strings (notes §1.1).
+//! the original's train.sh @256 and train_reconstruct.py defaults @128, and two small
+//! CPU configs. Every sub-network is given by the original's block strings.
 
 use serde::{Deserialize, Serialize};
 
@@ -13,7 +13,7 @@ use crate::fusion::FusionKind;
 /// [`optimal_camera_dist`] for the presets.
 pub const TRAIN_FOCAL_PX: f64 = 615.4991;
 
-/// Object radius in normalised units (diameter ≤ 1, notes §0).
+/// Object radius in normalised units (diameter ≤ 1).
 pub const OBJECT_RADIUS: f64 = 0.5;
 
 /// The network's shape. Block strings: `"a,D,b,U,c"` lists widths; `D`/`U` make the next block
@@ -42,7 +42,7 @@ pub struct LatentFusionConfig {
     pub camera_decoder: String,
     /// h_pix U-Net; its first width is p↓'s output width Φ′.
     pub pixel_decoder: String,
-    /// Object distance d′ that the zoom crop emulates (notes §0 "Zoom"), in normalised units.
+    /// Object distance d′ that the zoom crop emulates, in normalised units.
     pub camera_dist: f64,
     /// Convolution stages per block of every sub-network: 2 as the original, or 1.
     #[serde(default = "original_block_convs")]
@@ -178,7 +178,7 @@ impl LatentFusionConfig {
     /// A CPU training config (configs/cpu-small.toml): 64² images, 16³ voxels, depth input, mean
     /// fusion, the CPU feasibility prototype's shallow 2-D parts, one conv per block without
     /// PixelNorm, 78k parameters. At an hour of CPU steps it beat the deeper 555k-parameter U-Nets
-    /// (trained at lr 1e-2, see the README), and the ConvGRU learned the mask more slowly.
+    /// (trained at lr 1e-2, see docs/experiments.md), and the ConvGRU learned the mask more slowly.
     pub fn cpu_small() -> Self {
         LatentFusionConfig {
             image_size: 64,
@@ -198,7 +198,7 @@ impl LatentFusionConfig {
         }
     }
 
-    /// The original `train_reconstruct.py` defaults at 128² (72.57M parameters, notes §1.2). Its
+    /// The original `train_reconstruct.py` defaults at 128² (72.57M parameters). Its
     /// default fuser is a max pool; this preset uses the mean pool (the paper's "Avg Pool"), which
     /// has no parameters either.
     pub fn paper_128() -> Self {
@@ -220,8 +220,8 @@ impl LatentFusionConfig {
         }
     }
 
-    /// The original `tools/train/train.sh` model at 256² with ConvGRU fusion (68.05M parameters,
-    /// notes §1.2); very likely the released checkpoint.
+    /// The original `tools/train/train.sh` model at 256² with ConvGRU fusion (68.05M parameters);
+    /// very likely the released checkpoint.
     pub fn original_256() -> Self {
         LatentFusionConfig {
             image_size: 256,

@@ -1,4 +1,4 @@
-//! View fusion (paper §3.1 "View Fusion"; latentfusion-notes §1.3; original
+//! View fusion (paper §3.1 "View Fusion"; original
 //! `latentfusion/recon/fusion.py: GRUFuser, PoolFuser` and `latentfusion/modules/gru.py: ConvGRUCell`):
 //! merges the per-view object-frame latents Ψ̂₁…Ψ̂_V of one object into the latent object Ψ, either
 //! by a mean (the paper's "Avg Pool" ablation, original `pool:mean`) or by a 3-D convolutional GRU.

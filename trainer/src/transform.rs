@@ -1,5 +1,5 @@
 //! The camera↔object volume transforms (paper §3.1 "camera to object" T_c→o, §3.2 "object to
-//! camera" T_o→c; latentfusion-notes §0, §1.4; original `latentfusion/modules/geometry.py`:
+//! camera" T_o→c; original `latentfusion/modules/geometry.py`:
 //! `CameraToObjectTransform`, `ObjectToCameraTransform`), differentiable in K, R, t and the viewport.
 //!
 //! Geometry (OpenCV axes, x_c = R X + t):
@@ -13,7 +13,7 @@
 //!
 //! Both transforms use this one depth range, as the paper states. The original code does not: its
 //! T_c→o samples the frustum at (z − znear)/(zfar − znear) ∈ [0, 1] and its T_o→c spans only
-//! [t_z − r, t_z] (notes §1.4). That only matters for importing the released weights.
+//! [t_z − r, t_z]. That only matters for importing the released weights.
 //!
 //! Sampling is [`grid_sample_3d`] (trilinear, border, `align_corners = false`): normalised −1/+1 are the
 //! outer voxel **edges**, voxel i of n is centred at (2i + 1)/n − 1. Frustum cells are edge-aligned,

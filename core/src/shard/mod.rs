@@ -1,4 +1,4 @@
-//! The shard format (rendering-notes §6, style-anchors pattern 7): WebDataset-compatible ustar tars
+//! The shard format (specified in docs/shards.md): WebDataset-compatible ustar tars
 //! `shard-NNNNNN.tar`, one sample per object holding all its views, each with an index
 //! `shard-NNNNNN.json` of member byte offsets. The spec for readers is docs/shards.md.
 

@@ -1,5 +1,5 @@
-//! Simple objects as in the CPU feasibility prototype (../shared/design/cpu-training-feasibility.md
-//! §1): 1 to 3 ellipsoids, boxes and elliptic cylinders with half sizes U(0.12, 0.45), each turned at
+//! Simple objects as in the CPU feasibility prototype:
+//! 1 to 3 ellipsoids, boxes and elliptic cylinders with half sizes U(0.12, 0.45), each turned at
 //! random. The prototype offset the extra primitives freely (they could float); here they are glued
 //! onto the first one, so the object stays one connected shape.
 

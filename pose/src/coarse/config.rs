@@ -1,5 +1,5 @@
 //! Settings of the coarse search, named like the keys of the original's `configs/cross_entropy_*.toml`
-//! (`[args]` and `[loss_weights]`), with the four shipped configs as presets (latentfusion-notes §4).
+//! (`[args]` and `[loss_weights]`), with the four shipped configs as presets.
 
 use serde::{Deserialize, Serialize};
 

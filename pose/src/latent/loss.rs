@@ -2,7 +2,7 @@
 //! a distance between Φ′ (p↓'s features) of the latent object rendered at θ and of the query encoded
 //! as a single view at θ and rendered at θ. The original uses the cosine distance, the paper L1. The
 //! query is cropped at each candidate's own zoom viewport (the original crops it with the query's own
-//! camera, the ground truth on datasets; notes §4); the crop is a constant, the cameras are not.
+//! camera, the ground truth on datasets); the crop is a constant, the cameras are not.
 
 use burn::tensor::Tensor;
 use glam::Mat3;

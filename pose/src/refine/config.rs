@@ -1,5 +1,5 @@
 //! The `[refine]` section: iterations, Adam's learning rate, the plateau schedule, early stopping and the
-//! loss weights, with the original's three Adam presets (`configs/adam_*.toml`, latentfusion-notes §4).
+//! loss weights, with the original's three Adam presets (`configs/adam_*.toml`).
 
 use serde::{Deserialize, Serialize};
 

@@ -1,4 +1,4 @@
-//! The convolution block of every LatentFusion sub-network (notes §1.1 "Block"; original
+//! The convolution block of every LatentFusion sub-network (original
 //! `latentfusion/modules/blocks.py: Block`, `create_blocks`): conv3 → LReLU(0.2) → PixelNorm →
 //! conv3 → LReLU(0.2) → PixelNorm → optional ×2 / ×0.5 resampling, and a plain stack of 3-D blocks.
 //! A [`BlockStyle`] can drop the second stage and/or the PixelNorms (not in the original).
@@ -109,7 +109,7 @@ pub struct BlockStack3dConfig {
 }
 
 /// A plain stack of [`Block3d`]s, no skips: the original's camera and object blocks
-/// (`create_blocks(config, EqualizedConv3d, ..)`, notes §7.2 "plain stacks, not U-Nets").
+/// (`create_blocks(config, EqualizedConv3d, ..)`: plain stacks, not U-Nets).
 #[derive(Module, Debug)]
 pub struct BlockStack3d {
     /// The blocks, applied in order.

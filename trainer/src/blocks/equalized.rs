@@ -26,7 +26,7 @@ macro_rules! equalized_conv {
             /// Kernel side k (odd; the kernel is k in every spatial axis).
             pub kernel_size: usize,
             /// Initialiser of the unscaled weight; N(0, 1) as in the original. Zeros for heads that must
-            /// start at exactly 0 (the depth head, cpu-training-feasibility.md §6).
+            /// start at exactly 0 (the depth head).
             #[config(default = "Initializer::Normal { mean: 0.0, std: 1.0 }")]
             pub initializer: Initializer,
         }

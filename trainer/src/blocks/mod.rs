@@ -1,4 +1,4 @@
-//! Shared building blocks of the LatentFusion networks (notes §1.1; original `latentfusion/modules/`):
+//! Shared building blocks of the LatentFusion networks (original `latentfusion/modules/`):
 //! equalized-LR convolutions, PixelNorm, the conv block, plain 3-D block stacks and the asymmetric
 //! 2-D U-Net, all configured by the original's block strings (`"64,D,128:128,U,64"`).
 

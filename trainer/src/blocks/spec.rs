@@ -1,4 +1,4 @@
-//! The original's block configuration strings, parsed into block specs (notes §1.1 "Config strings";
+//! The original's block configuration strings, parsed into block specs (the
 //! original `latentfusion/modules/blocks.py: create_blocks`, `modules/unet.py: BaseUNet`).
 //!
 //! `"a,D,b,U,c"` lists channel widths; the first is the input width, every further width is one

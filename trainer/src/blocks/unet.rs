@@ -1,4 +1,4 @@
-//! The 2-D U-Net of g_pix and h_pix (notes §1.1 "U-Net"; original `latentfusion/modules/unet.py:
+//! The 2-D U-Net of g_pix and h_pix (original `latentfusion/modules/unet.py:
 //! BaseUNet`), built from a parsed config string: optional 1×1 input conv + LReLU, the down blocks,
 //! the up blocks (up block i ∈ 1..min(#down, #up) concatenates the down output of the same
 //! resolution), optional 1×1 output conv without activation. The original U-Nets are deliberately

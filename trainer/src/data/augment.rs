@@ -1,4 +1,4 @@
-//! Input-view augmentations (latentfusion-notes §3.1; original `datasets/training/pyrender.py`,
+//! Input-view augmentations (original `datasets/training/pyrender.py`,
 //! `augment.add_noise`): colour jitter of the object, a background composited with the clean mask,
 //! Gaussian noise or motion blur, and mask noise.
 //!

@@ -1,4 +1,4 @@
-//! Backgrounds for input views (latentfusion-notes §3.1; the original composites one MS-COCO image
+//! Backgrounds for input views (the original composites one MS-COCO image
 //! per sample with `ColorJitter(0.2, 0.2, 0.1, 0.1)`, random flips and a random crop): images from a
 //! folder, read with the `image` crate, or procedural smooth noise and gradients.
 //!

@@ -1,4 +1,4 @@
-//! The zoom crop and the network's normalisations (latentfusion-notes §0; original `Camera.zoom`,
+//! The zoom crop and the network's normalisations (original `Camera.zoom`,
 //! `Camera.normalize_depth`, `augment.gan_normalize`).
 //!
 //! A full-frame view is cut to the S×S box of side S·d'/t_z centred on the projected object origin;

@@ -1,4 +1,4 @@
-//! Mask noise for input views (latentfusion-notes §3.1; the UOIS/DexNet augmentations of the
+//! Mask noise for input views (the UOIS/DexNet augmentations of the
 //! original `augment/masks.py`): random add, random cut and random ellipses, applied in sequence,
 //! each with its own probability, each kept only if the foreground stays 10–98 % of the image
 //! (up to 10 tries, else that step is skipped).

@@ -1,4 +1,4 @@
-//! The training data pipeline (latentfusion-notes §0 and §3.1, original `recon/utils.py:
+//! The training data pipeline (original `recon/utils.py:
 //! process_batch` and `datasets/training/pyrender.py`): objects read from generator shards, the zoom
 //! crop, depth/colour/mask normalisation, input-view augmentations, batches and a prefetching loader.
 //!

@@ -1,4 +1,4 @@
-//! `eval-recon` (issue 3 §5): for each object of a shard folder, the latent object is built from N
+//! `eval-recon`: for each object of a shard folder, the latent object is built from N
 //! reference views (farthest-point sampling of the camera positions from view 0) and rendered at
 //! the object's other views; depth L1 (in object diameters, over the union of the masks) and mask
 //! IoU are averaged over views, then objects, for the network and two baselines (the bounding

@@ -1,6 +1,6 @@
 //! Which views an evaluation uses: reference views by farthest-point sampling of the camera
 //! positions, from view 0, deterministic (as the original, `three/utils.py: farthest_points` in
-//! `sample_evenly`; latentfusion-notes §5), and, for the nearest-view baseline, the reference
+//! `sample_evenly`), and, for the nearest-view baseline, the reference
 //! closest in rotation to a target.
 
 use glam::Vec3;

@@ -1,6 +1,6 @@
 //! g_cam, the camera-frame 3-D encoder of the modeling network (paper §3.1; original
 //! `latentfusion/recon/models.py: Sculptor.camera_blocks`). In the original it is a plain stack of
-//! 3-D blocks, not a U-Net (notes §7.2); train.sh: `"64,128,256"` (Block3d 64→128, 128→256).
+//! 3-D blocks, not a U-Net; train.sh: `"64,128,256"` (Block3d 64→128, 128→256).
 
 use crate::blocks::{BlockStack3d, BlockStack3dConfig};
 
@@ -22,7 +22,7 @@ mod tests {
         let device = Device::flex();
         let encoder = CameraEncoderConfig::new(StackSpec::parse("64,128,256").expect("valid")).init(&device);
         let block = |i: usize, o: usize| i * o * 27 + o + o * o * 27 + o;
-        assert_eq!(encoder.num_params(), block(64, 128) + block(128, 256)); // 3.32M (notes §1.2)
+        assert_eq!(encoder.num_params(), block(64, 128) + block(128, 256)); // 3.32M
         let small = CameraEncoderConfig::new(StackSpec::parse("2,3").expect("valid")).init(&device);
         assert_eq!(small.forward(Tensor::zeros([2, 2, 4, 4, 4], &device)).dims(), [2, 3, 4, 4, 4]);
     }

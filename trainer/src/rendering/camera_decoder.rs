@@ -21,7 +21,7 @@ mod tests {
     fn paper_camera_decoder_is_two_256_blocks() {
         let device = Device::flex();
         let decoder = CameraDecoderConfig::new(StackSpec::parse("256,256,256").expect("valid")).init(&device);
-        assert_eq!(decoder.num_params(), 4 * (256 * 256 * 27 + 256)); // 7.08M (notes §1.2)
+        assert_eq!(decoder.num_params(), 4 * (256 * 256 * 27 + 256)); // 7.08M
         let small = CameraDecoderConfig::new(StackSpec::parse("3,2").expect("valid")).init(&device);
         assert_eq!(small.forward(Tensor::zeros([2, 3, 4, 4, 4], &device)).dims(), [2, 2, 4, 4, 4]);
     }

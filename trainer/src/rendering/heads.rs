@@ -1,7 +1,7 @@
 //! The output heads of the rendering network (paper §3.3; original `Photographer.output_blocks` and
 //! `interpret_logits`): two separate 1×1 convs on the h_pix features, depth → tanh (normalised depth
 //! in [−1, 1]) and mask logits (sigmoid in the loss). The depth conv's weight starts at zero so that
-//! tanh cannot start saturated (cpu-training-feasibility.md §5: a default-initialised head stuck at
+//! tanh cannot start saturated (the CPU feasibility prototype had a default-initialised head stuck at
 //! tanh ≈ 1 in 1 of 5 seeds); the original initialises it N(0, 1) like every equalized conv.
 
 use burn::config::Config;

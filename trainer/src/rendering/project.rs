@@ -1,7 +1,7 @@
 //! p↓, the 3-D → 2-D projection of the rendering network (paper §3.3; original
 //! `latentfusion/modules/geometry.py: FactorProjection3d2d`): the C features × D depths of the camera
 //! volume are flattened into C·D channels, then a 1×1 conv, LReLU and PixelNorm. Its output Φ′ is
-//! also the feature of the latent loss (notes §4).
+//! also the feature of the latent loss.
 
 use burn::config::Config;
 use burn::module::Module;

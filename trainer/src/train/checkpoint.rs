@@ -1,4 +1,4 @@
-//! Step checkpoints in the burn-train layout (style-anchors pattern 10): `RUN_DIR/checkpoint/
+//! Step checkpoints in the burn-train layout: `RUN_DIR/checkpoint/
 //! {model,optim}-{step}.bpk` (burnpack records), then `state.json` (step, data cursor, seed, kept
 //! steps), each written atomically. `state.json` is written last and names only complete
 //! checkpoints, so a run killed mid-save resumes from the previous one. The learning-rate schedule

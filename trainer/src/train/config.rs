@@ -1,4 +1,4 @@
-//! The `[train]` section of a scale's config (latentfusion-notes §3.2; original
+//! The `[train]` section of a scale's config (original
 //! `tools/train/train_reconstruct.py` and `train.sh`) and the whole config file: `[model]` and
 //! `[train]` are read here, `[generate]` and `[pose]` belong to other stages, any other top-level
 //! section is an error naming the file.
@@ -108,7 +108,7 @@ pub struct TrainConfig {
 }
 
 impl Default for TrainConfig {
-    /// The original's train.sh (latentfusion-notes §3.2).
+    /// The original's train.sh.
     fn default() -> Self {
         TrainConfig {
             steps: 1_500_000,

@@ -1,6 +1,6 @@
 //! `RUN_DIR/model.safetensors`: the weights with PyTorch-style names (dotted module paths,
 //! `weight`/`bias`, Linear weights transposed to `[out, in]` by Burn's `BurnToPyTorchAdapter`),
-//! loadable with Python's `safetensors` (burn-notes §5).
+//! loadable with Python's `safetensors`.
 
 use std::path::Path;
 

@@ -1,4 +1,4 @@
-//! The optimizer side of a step (latentfusion-notes §3.2): Adam with the configured betas and ε,
+//! The optimizer side of a step: Adam with the configured betas and ε,
 //! gradient scaling, and global-norm clipping over all parameters as PyTorch's
 //! `clip_grad_norm_` (Burn's `GradientClipping::Norm` clips each tensor on its own).
 
