@@ -3,11 +3,16 @@
 //! `cargo test --workspace --locked` stays short. Included by `#[path]` from the test files that
 //! have such tests, in this package and in `pose/tests/`.
 
-/// Whether the slow test `name` runs; when it does not, says so on stderr.
+use std::io::Write;
+
+/// Whether the slow test `name` runs; when it does not, says so on stderr, past the test harness's
+/// capture of `eprintln!` (which shows a passing test's output only with `--nocapture`).
 pub fn slow_tests_enabled(name: &str) -> bool {
     let enabled = std::env::var("LATENTFUSION_SLOW_TESTS").is_ok_and(|v| v == "1");
     if !enabled {
-        eprintln!("skipping {name}: a slow end-to-end test, run with LATENTFUSION_SLOW_TESTS=1");
+        let message = format!("skipping {name}: a slow end-to-end test, run with LATENTFUSION_SLOW_TESTS=1\n");
+        // Best effort: a closed stderr must not fail the test.
+        let _ = std::io::stderr().write_all(message.as_bytes());
     }
     enabled
 }
