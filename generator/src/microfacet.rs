@@ -58,9 +58,11 @@ impl Beckmann {
         (-e).exp() / (PI * a2 * cos4)
     }
 
-    /// Smith Λ(w), exact Beckmann form: with a = 1/(α tanθ),
-    /// Λ = (erf(a) − 1)/2 + exp(−a²)/(2a√π), written with erfc to avoid cancellation at large a.
-    /// Symmetric in ±z (pbrt); +∞ on the horizon, 0 at the normal.
+    /// Smith Λ(w) by Walter et al.'s rational approximation (2007, eq. 27, as Mitsuba and pbrt-v3):
+    /// with a = 1/(α tanθ), Λ = (1 − 1.259a + 0.396a²)/(3.535a + 2.181a²) for a < 1.6, else 0.
+    /// The exact form (erf(a) − 1)/2 + exp(−a²)/(2a√π) needs erfc and exp per direction; the
+    /// approximation's G1 is within 0.35% of it. Symmetric in ±z (pbrt); +∞ on the horizon, 0 at
+    /// the normal.
     #[inline]
     pub fn lambda(&self, w: Vec3) -> f32 {
         let tan2 = tan2_theta(w);
@@ -71,8 +73,10 @@ impl Beckmann {
             return f32::INFINITY;
         }
         let a = 1.0 / (self.alpha * tan2.sqrt());
-        let lambda = (-a * a).exp() / (2.0 * a * PI.sqrt()) - 0.5 * libm::erfcf(a);
-        lambda.max(0.0)
+        if a >= 1.6 {
+            return 0.0;
+        }
+        (1.0 - 1.259 * a + 0.396 * a * a) / (3.535 * a + 2.181 * a * a)
     }
 
     /// Smith masking G1(w) = 1/(1 + Λ(w)); 0 on the horizon.
@@ -183,7 +187,8 @@ mod tests {
 
     #[test]
     fn matches_mitsuba_reference_values() {
-        // Mitsuba 3's mi.MicrofacetDistribution(Beckmann, 0.3) eval, exact-erf G1.
+        // Mitsuba 3's mi.MicrofacetDistribution(Beckmann, 0.3): eval and smith_g1 (Walter's rational
+        // G1; the exact erf form gives 0.989848 and 0.645816).
         let b = Beckmann::new(0.3);
         let close = |x: f32, y: f32| (x - y).abs() < 2e-6 * y.max(1.0);
         assert!(close(b.d(Vec3::Z), 3.536777), "{}", b.d(Vec3::Z));
@@ -191,8 +196,8 @@ mod tests {
         assert!(close(d20, 1.040903), "{d20}");
         let g70 = b.g1(spherical(70f32.to_radians(), 0.0));
         let g85 = b.g1(spherical(85f32.to_radians(), 2.0));
-        assert!(close(g70, 0.989848), "{g70}");
-        assert!(close(g85, 0.645816), "{g85}");
+        assert!(close(g70, 0.992663), "{g70}");
+        assert!(close(g85, 0.646018), "{g85}");
     }
 
     #[test]
@@ -213,7 +218,7 @@ mod tests {
         assert_eq!(big.sample_wm(Vec2::ZERO), Vec3::Z);
         let edge = big.sample_wm(Vec2::new(1.0, 0.25));
         assert!(edge.is_finite() && big.d(edge) == 0.0, "{edge}");
-        // Large a = 1/(α tanθ): Λ tiny but non-negative, G1 → 1.
+        // Large a = 1/(α tanθ): Λ = 0, G1 = 1.
         let g = b.g1(spherical(0.5, 0.0));
         assert!(g > 0.999_99 && g <= 1.0);
     }

@@ -1,9 +1,10 @@
-//! The integrator (pbrt `cpu/integrators`): camera rays over pixel rows in parallel, direct lighting
-//! from point lights with hard shadows (the original had none) plus ambient, and optional multi-bounce
-//! path tracing with BSDF importance sampling. Depth and mask come from the pixel-centre ray.
+//! The integrator (pbrt `cpu/integrators`): bands of pixel rows in parallel, direct lighting from
+//! point lights with hard shadows (the original had none) plus ambient, and optional multi-bounce
+//! path tracing with BSDF importance sampling. Depth and mask come from the pixel centre's hit,
+//! rasterised or traced ([`Primary`]).
 
 use glam::{Vec2, Vec3};
-use latentfusion_core::{Camera, View};
+use latentfusion_core::{Camera, Rigid, View};
 use rayon::prelude::*;
 
 use super::accel::Hit;
@@ -74,133 +75,158 @@ pub fn render_with(
     seed: u64,
     primary: Primary,
 ) -> (View, u64) {
-    let k = camera.intrinsics;
-    let w = k.width as usize;
-    let light_set = LightSet::new(lights, &camera.camera_from_object);
-    let object_from_camera = camera.camera_from_object.inverse();
-    let origin = object_from_camera.translation;
-    let rect = object.screen_bounds(camera);
-    let [x0, y0, x1, y1] = rect;
-    let raster = if primary == Primary::Raster { Raster::new(&object.mesh, camera, rect) } else { None };
-    let mut pixels = vec![Pixel::default(); w * k.height as usize];
-    let ray_at = |p: Vec2| CameraRay { origin, dir: object_from_camera.vector(k.ray_direction(p)) };
-    let rays = pixels[y0 * w..y1 * w]
-        .par_chunks_mut(w * TILE_H)
+    let [x0, y0, x1, y1] = object.screen_bounds(camera);
+    let ctx = ViewContext::new(object, camera, lights, settings, seed);
+    let hits = ctx.centre_hits(primary, [x0, y0, x1, y1]);
+    let width = x1 - x0;
+    let mut pixels = vec![Pixel::default(); width * (y1 - y0)];
+    let rays = pixels
+        .par_chunks_mut((width * TILE_H).max(1))
+        .zip(&hits)
         .enumerate()
-        .map(|(band, rows)| {
-            let (top, width) = (y0 + band * TILE_H, x1 - x0);
-            let mut hits = vec![None; rows.len() / w * width];
+        .map(|(band, (band_pixels, hits))| {
+            let top = y0 + band * TILE_H;
             let mut rays = hits.len() as u64;
-            match &raster {
-                Some(raster) => raster.band(band, &mut hits),
-                None => {
-                    for (i, hit) in hits.iter_mut().enumerate() {
-                        let ray = ray_at(Vec2::new((x0 + i % width) as f32, (top + i / width) as f32) + 0.5);
-                        *hit = object.accel.intersect(ray.origin, ray.dir, 0.0, f32::INFINITY);
-                    }
-                }
-            }
-            for (i, &hit) in hits.iter().enumerate() {
-                let (x, y) = (x0 + i % width, top + i / width);
-                let corner = Vec2::new(x as f32, y as f32);
-                let index = (y * w + x) as u64;
-                rows[(y - top) * w + x] =
-                    shade_pixel(object, &light_set, settings, (seed, index), corner, hit, &ray_at, &mut rays);
+            for (i, (pixel, &hit)) in band_pixels.iter_mut().zip(hits).enumerate() {
+                *pixel = ctx.pixel(x0 + i % width, top + i / width, hit, &mut rays);
             }
             rays
         })
         .sum();
-    (develop(&pixels, *camera), rays)
+    (develop(&pixels, [x0, y0, x1, y1], *camera), rays)
 }
 
-/// Depth and mask from the centre hit; colour averaged over `spp` jittered samples (centre if 1).
-#[allow(clippy::too_many_arguments)]
-fn shade_pixel(
-    object: &Object,
-    lights: &LightSet,
-    settings: &RenderSettings,
-    (seed, index): (u64, u64),
-    corner: Vec2,
-    hit: Option<Hit>,
-    ray_at: &impl Fn(Vec2) -> CameraRay,
-    rays: &mut u64,
-) -> Pixel {
-    let mut pixel = Pixel { depth: hit.map_or(0.0, |h| h.t), hit: hit.is_some(), color: Vec3::ZERO };
-    for s in 0..settings.spp {
-        let mut sampler = PixelSampler::new(seed, index, s as u64);
-        // One sample: the centre hit is reused; more: jittered rays over the pixel.
-        let (dir, first) = if settings.spp == 1 {
-            (ray_at(corner + 0.5).dir, hit)
-        } else {
-            let ray = ray_at(corner + sampler.get_2d());
-            *rays += 1;
-            (ray.dir, object.accel.intersect(ray.origin, ray.dir, 0.0, f32::INFINITY))
+/// What every pixel of one view shares: the scene in object space and the camera's rays.
+struct ViewContext<'a> {
+    object: &'a Object,
+    lights: LightSet,
+    settings: &'a RenderSettings,
+    seed: u64,
+    camera: &'a Camera,
+    object_from_camera: Rigid,
+}
+
+impl<'a> ViewContext<'a> {
+    fn new(
+        object: &'a Object,
+        camera: &'a Camera,
+        lights: &[Light],
+        settings: &'a RenderSettings,
+        seed: u64,
+    ) -> ViewContext<'a> {
+        let lights = LightSet::new(lights, &camera.camera_from_object);
+        let object_from_camera = camera.camera_from_object.inverse();
+        ViewContext { object, lights, settings, seed, camera, object_from_camera }
+    }
+
+    /// The pixel centres' hits over `rect`, per band of [`TILE_H`] rows (row-major, the rectangle's
+    /// width), rasterised or traced.
+    fn centre_hits(&self, primary: Primary, rect: [usize; 4]) -> Vec<Vec<Option<Hit>>> {
+        let [x0, y0, x1, y1] = rect;
+        let raster = if primary == Primary::Raster { Raster::new(&self.object.mesh, self.camera, rect) } else { None };
+        let width = x1 - x0;
+        let bands = (y1 - y0).div_ceil(TILE_H);
+        let band = |b: usize| {
+            let mut hits = vec![None; (y1 - y0 - b * TILE_H).min(TILE_H) * width];
+            match &raster {
+                Some(raster) => raster.band(b, &mut hits),
+                None => {
+                    for (i, hit) in hits.iter_mut().enumerate() {
+                        let (x, y) = (x0 + i % width, y0 + b * TILE_H + i / width);
+                        let ray = self.ray(Vec2::new(x as f32, y as f32) + 0.5);
+                        *hit = self.object.accel.intersect(ray.origin, ray.dir, 0.0, f32::INFINITY);
+                    }
+                }
+            }
+            hits
         };
-        pixel.color += radiance(object, lights, settings, dir, first, &mut sampler, rays);
+        (0..bands).into_par_iter().map(band).collect()
     }
-    pixel.color /= settings.spp as f32;
-    pixel
-}
 
-/// Radiance along a camera ray (direction `dir`, first hit `first`): ambient at the first vertex, then direct lighting at every vertex and
-/// BSDF-sampled continuation for `bounces` bounces (point lights cannot be hit, so no MIS is needed).
-fn radiance(
-    object: &Object,
-    lights: &LightSet,
-    settings: &RenderSettings,
-    dir: Vec3,
-    first: Option<Hit>,
-    s: &mut PixelSampler,
-    rays: &mut u64,
-) -> Vec3 {
-    let Some(mut hit) = first else { return Vec3::ZERO };
-    let mut dir = dir.normalize();
-    let mut throughput = Vec3::ONE;
-    let mut l = Vec3::ZERO;
-    for bounce in 0..=settings.bounces {
-        let sh = object.shade(&hit, dir);
-        if bounce == 0 {
-            l += lights.ambient * sh.albedo;
-        }
-        l += throughput * direct(object, lights, settings, &sh, rays);
-        if bounce == settings.bounces {
-            break;
-        }
-        let Some(bs) = sh.bsdf.sample(sh.wo, s.get_1d(), s.get_2d()) else { break };
-        if bs.pdf <= 0.0 {
-            break;
-        }
-        throughput *= bs.f * bs.wi.z.abs() / bs.pdf;
-        dir = sh.frame.from_local(bs.wi);
-        let origin = sh.offset_origin(dir);
-        *rays += 1;
-        match object.accel.intersect(origin, dir, 0.0, f32::INFINITY) {
-            Some(next) => hit = next,
-            None => break,
-        }
+    /// The camera ray through image position `p`.
+    #[inline]
+    fn ray(&self, p: Vec2) -> CameraRay {
+        let dir = self.object_from_camera.vector(self.camera.intrinsics.ray_direction(p));
+        CameraRay { origin: self.object_from_camera.translation, dir }
     }
-    l
-}
 
-/// Light from every point light, with a shadow ray each.
-#[inline]
-fn direct(object: &Object, lights: &LightSet, settings: &RenderSettings, sh: &Shading, rays: &mut u64) -> Vec3 {
-    let mut l = Vec3::ZERO;
-    let bsdf = sh.bsdf.at(sh.wo);
-    for light in &lights.points {
-        let to_light = light.position - sh.p;
-        let d2 = to_light.length_squared();
-        let wi = to_light / d2.sqrt();
-        if wi.dot(sh.ng) <= 0.0 {
-            continue; // behind the surface
+    /// Pixel (x, y) whose centre sees `hit`: depth and mask from it; colour averaged over `spp`
+    /// jittered samples (the centre's hit if 1).
+    fn pixel(&self, x: usize, y: usize, hit: Option<Hit>, rays: &mut u64) -> Pixel {
+        let spp = self.settings.spp;
+        let corner = Vec2::new(x as f32, y as f32);
+        let index = (y * self.camera.intrinsics.width as usize + x) as u64;
+        let mut pixel = Pixel { depth: hit.map_or(0.0, |h| h.t), hit: hit.is_some(), color: Vec3::ZERO };
+        for s in 0..spp {
+            let mut sampler = PixelSampler::new(self.seed, index, s as u64);
+            let (dir, first) = if spp == 1 {
+                (self.ray(corner + 0.5).dir, hit)
+            } else {
+                let ray = self.ray(corner + sampler.get_2d());
+                *rays += 1;
+                (ray.dir, self.object.accel.intersect(ray.origin, ray.dir, 0.0, f32::INFINITY))
+            };
+            pixel.color += self.radiance(dir, first, &mut sampler, rays);
         }
-        let origin = sh.offset_origin(wi);
-        *rays += settings.shadows as u64;
-        if settings.shadows && object.accel.occluded(origin, wi, 0.0, (light.position - origin).length()) {
-            continue;
-        }
-        let wi_local = sh.frame.to_local(wi);
-        l += bsdf.f(wi_local) * light.intensity * wi_local.z.abs() / d2;
+        pixel.color /= spp as f32;
+        pixel
     }
-    l
+
+    /// Radiance along a camera ray (direction `dir`, first hit `first`): ambient at the first
+    /// vertex, then direct lighting at every vertex and BSDF-sampled continuation for `bounces`
+    /// bounces (point lights cannot be hit, so no MIS is needed).
+    fn radiance(&self, dir: Vec3, first: Option<Hit>, s: &mut PixelSampler, rays: &mut u64) -> Vec3 {
+        let Some(mut hit) = first else { return Vec3::ZERO };
+        let mut dir = dir.normalize();
+        let mut throughput = Vec3::ONE;
+        let mut l = Vec3::ZERO;
+        for bounce in 0..=self.settings.bounces {
+            let sh = self.object.shade(&hit, dir);
+            if bounce == 0 {
+                l += self.lights.ambient * sh.albedo;
+            }
+            l += throughput * self.direct(&sh, rays);
+            if bounce == self.settings.bounces {
+                break;
+            }
+            let Some(bs) = sh.bsdf.sample(sh.wo, s.get_1d(), s.get_2d()) else { break };
+            if bs.pdf <= 0.0 {
+                break;
+            }
+            throughput *= bs.f * bs.wi.z.abs() / bs.pdf;
+            dir = sh.frame.from_local(bs.wi);
+            let origin = sh.offset_origin(dir);
+            *rays += 1;
+            match self.object.accel.intersect(origin, dir, 0.0, f32::INFINITY) {
+                Some(next) => hit = next,
+                None => break,
+            }
+        }
+        l
+    }
+
+    /// Light from every point light, with a shadow ray each.
+    #[inline]
+    fn direct(&self, sh: &Shading, rays: &mut u64) -> Vec3 {
+        let mut l = Vec3::ZERO;
+        let bsdf = sh.bsdf.at(sh.wo);
+        for light in &self.lights.points {
+            let to_light = light.position - sh.p;
+            let d2 = to_light.length_squared();
+            let wi = to_light / d2.sqrt();
+            if wi.dot(sh.ng) <= 0.0 {
+                continue; // behind the surface
+            }
+            if self.settings.shadows {
+                let origin = sh.offset_origin(wi);
+                *rays += 1;
+                if self.object.accel.occluded(origin, wi, 0.0, (light.position - origin).length()) {
+                    continue;
+                }
+            }
+            let wi_local = sh.frame.to_local(wi);
+            l += bsdf.f(wi_local) * light.intensity * wi_local.z.abs() / d2;
+        }
+        l
+    }
 }

@@ -3,6 +3,7 @@
 
 pub mod accel;
 pub mod film;
+pub mod grid;
 pub mod integrator;
 pub mod light;
 pub mod material;

@@ -26,6 +26,7 @@ use latentfusion_core::Camera;
 use rayon::prelude::*;
 
 use super::accel::Hit;
+use super::grid::Bins;
 use crate::mesh::TriMesh;
 
 /// Tile width in pixels.
@@ -81,10 +82,8 @@ pub struct Raster {
     ys: Vec<f32>,
     tris: Vec<Setup>,
     tiles_x: usize,
-    /// Start of each tile's run in `binned` (one more entry than tiles).
-    tile_start: Vec<u32>,
-    /// Indices into `tris`, grouped by tile, ascending within a tile.
-    binned: Vec<u32>,
+    /// Indices into `tris` by tile, ascending within a tile.
+    tiles: Bins,
 }
 
 impl Raster {
@@ -107,8 +106,16 @@ impl Raster {
             .filter_map(|t| setup(mesh.triangles[t as usize], t, &verts, &screen, [w, h]))
             .collect();
         let tiles_x = w.div_ceil(TILE_W);
-        let (tile_start, binned) = bin(&tris, tiles_x, h.div_ceil(TILE_H));
-        Some(Raster { rect, xs, ys, tris, tiles_x, tile_start, binned })
+        let tile_boxes: Vec<[u32; 4]> = tris
+            .iter()
+            .map(|s| {
+                let [x0, y0, x1, y1] = s.bbox;
+                let t = [TILE_W as u32, TILE_H as u32];
+                [x0 / t[0], y0 / t[1], (x1 - 1) / t[0] + 1, (y1 - 1) / t[1] + 1]
+            })
+            .collect();
+        let tiles = Bins::new(tiles_x, h.div_ceil(TILE_H), &tile_boxes);
+        Some(Raster { rect, xs, ys, tris, tiles_x, tiles })
     }
 
     /// Number of bands of [`TILE_H`] rows.
@@ -128,8 +135,7 @@ impl Raster {
             let mut depth = [f32::INFINITY; TILE_W * TILE_H];
             let mut ids = [u32::MAX; TILE_W * TILE_H];
             let origin = [tx * TILE_W, band * TILE_H];
-            let run = self.tile_start[tile] as usize..self.tile_start[tile + 1] as usize;
-            for &i in &self.binned[run] {
+            for &i in self.tiles.cell(tile) {
                 self.draw(i, origin, [cols, rows], &mut depth, &mut ids);
             }
             for r in 0..rows {
@@ -227,34 +233,6 @@ fn setup(tri: [u32; 3], t: u32, verts: &[Vec3], screen: &[Vec2], size: [usize; 2
     let edges = [edge(v1, v2), edge(v2, v0), edge(v0, v1)].map(|c| c * sign);
     let (normal, det) = (normal * sign, det * sign);
     Some(Setup { edges, ties: edges.map(tie), normal, det, bbox: [x0, y0, x1, y1], triangle: t })
-}
-
-/// Counting sort of the triangles into tiles: (start of each tile's run, triangle indices).
-fn bin(tris: &[Setup], tiles_x: usize, tiles_y: usize) -> (Vec<u32>, Vec<u32>) {
-    let tiles_of = |s: &Setup| {
-        let [x0, y0, x1, y1] = s.bbox.map(|v| v as usize);
-        (y0 / TILE_H..(y1 - 1) / TILE_H + 1)
-            .flat_map(move |ty| (x0 / TILE_W..(x1 - 1) / TILE_W + 1).map(move |tx| (ty, tx)))
-    };
-    let mut start = vec![0u32; tiles_x * tiles_y + 1];
-    for s in tris {
-        for (ty, tx) in tiles_of(s) {
-            start[ty * tiles_x + tx + 1] += 1;
-        }
-    }
-    for i in 1..start.len() {
-        start[i] += start[i - 1];
-    }
-    let mut fill = start.clone();
-    let mut binned = vec![0u32; *start.last().unwrap_or(&0) as usize];
-    for (i, s) in tris.iter().enumerate() {
-        for (ty, tx) in tiles_of(s) {
-            let slot = &mut fill[ty * tiles_x + tx];
-            binned[*slot as usize] = i as u32;
-            *slot += 1;
-        }
-    }
-    (start, binned)
 }
 
 /// How many triangles claim each pixel centre of the whole image (tests of the fill rule).
