@@ -74,6 +74,10 @@ fn eval_recon_reports_the_network_and_both_baselines() {
     ok(by_env.args(["--ref-views", "3", "--objects", "2"]).output().unwrap());
     assert_eq!(report(&env_out)["per_object"][1]["depth_l1"], r["per_object"][1]["depth_l1"]);
 
+    // No objects is an error (it printed a report of -0.0 and exited 0).
+    let none = eval(&run, &data, &tmp.path().join("none"), &["--objects", "0"]);
+    assert!(!none.status.success() && String::from_utf8_lossy(&none.stderr).contains("--objects"));
+
     let missing = eval(&tmp.path().join("nowhere"), &data, &out, &[]);
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("nowhere"));

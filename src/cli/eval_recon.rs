@@ -64,6 +64,9 @@ pub fn run(args: EvalReconArgs) -> anyhow::Result<()> {
         n.mask_iou,
         options.out.join("report.json").display()
     );
+    if report.empty_views > 0 {
+        println!("{} target views with an empty true mask left out of the means", report.empty_views);
+    }
     for skipped in &report.skipped_shards {
         println!("skipped unreadable shard {}: {}", skipped.path.display(), skipped.reason);
     }

@@ -154,7 +154,7 @@ mod tests {
         let from = camera(Rigid::from_quat(Quat::from_rotation_x(0.3), t), 32);
         let to = camera(Rigid::from_quat(Quat::from_rotation_x(0.3) * Quat::from_rotation_y(0.1), t), 32);
         let warped = reproject(&sphere(&from, 0.45), &from, &to);
-        let m = super::super::view_metrics(&warped, &sphere(&to, 0.45), t.z, 0.9);
+        let m = super::super::view_metrics(&warped, &sphere(&to, 0.45), t.z, 0.9).expect("the sphere is in view");
         assert!(m.mask_iou > 0.8 && m.depth_l1 < 0.1, "{m:?}");
     }
 }

@@ -38,7 +38,7 @@ impl DepthMask {
 pub struct Metrics {
     /// Mean |d̂ − d*| over the union of the masks, in object diameters.
     pub depth_l1: f64,
-    /// |P ∩ T| / |P ∪ T| (1 when both masks are empty).
+    /// |P ∩ T| / |P ∪ T|.
     pub mask_iou: f64,
 }
 
@@ -60,8 +60,12 @@ pub fn denormalize_depth(depth_n: f32, t_z: f32) -> f32 {
 }
 
 /// The metrics of `pred` against `truth` for an object of `diameter` whose centre is at depth
-/// `t_z` (see the module doc for the background convention).
-pub fn view_metrics(pred: &DepthMask, truth: &DepthMask, t_z: f32, diameter: f32) -> Metrics {
+/// `t_z` (see the module doc for the background convention), or `None` when the true mask is empty:
+/// such a view has nothing to score (an empty prediction would count as a perfect one).
+pub fn view_metrics(pred: &DepthMask, truth: &DepthMask, t_z: f32, diameter: f32) -> Option<Metrics> {
+    if !truth.mask.contains(&true) {
+        return None;
+    }
     let far = t_z + 0.5 * diameter;
     let with_background = |m: &DepthMask, i: usize| if m.mask[i] { m.depth[i] } else { far };
     let (mut union, mut both, mut error) = (0usize, 0usize, 0.0f64);
@@ -72,10 +76,7 @@ pub fn view_metrics(pred: &DepthMask, truth: &DepthMask, t_z: f32, diameter: f32
             error += f64::from((with_background(pred, i) - with_background(truth, i)).abs());
         }
     }
-    if union == 0 {
-        return Metrics { depth_l1: 0.0, mask_iou: 1.0 };
-    }
-    Metrics { depth_l1: error / union as f64 / f64::from(diameter), mask_iou: both as f64 / union as f64 }
+    Some(Metrics { depth_l1: error / union as f64 / f64::from(diameter), mask_iou: both as f64 / union as f64 })
 }
 
 #[cfg(test)]
@@ -90,16 +91,25 @@ mod tests {
 
     #[test]
     fn identical_masks_have_iou_one_and_disjoint_ones_zero() {
+        let iou = |p: &DepthMask, t: &DepthMask| view_metrics(p, t, 2.0, 0.8).unwrap().mask_iou;
         let a = map(2.0, |i| i < 6);
-        assert_eq!(view_metrics(&a, &a, 2.0, 0.8), Metrics { depth_l1: 0.0, mask_iou: 1.0 });
+        assert_eq!(view_metrics(&a, &a, 2.0, 0.8), Some(Metrics { depth_l1: 0.0, mask_iou: 1.0 }));
         let b = map(2.0, |i| i >= 6);
-        assert_eq!(view_metrics(&a, &b, 2.0, 0.8).mask_iou, 0.0);
+        assert_eq!(iou(&a, &b), 0.0);
         // Half overlap: 4 of 8 pixels shared.
         let c = map(2.0, |i| (2..10).contains(&i));
         let d = map(2.0, |i| (6..14).contains(&i));
-        assert!((view_metrics(&c, &d, 2.0, 0.8).mask_iou - 4.0 / 12.0).abs() < 1e-12);
+        assert!((iou(&c, &d) - 4.0 / 12.0).abs() < 1e-12);
         let empty = DepthMask::empty(16);
-        assert_eq!(view_metrics(&empty, &empty, 2.0, 0.8), Metrics { depth_l1: 0.0, mask_iou: 1.0 });
+        assert_eq!(iou(&empty, &a), 0.0);
+    }
+
+    #[test]
+    fn an_empty_true_mask_is_not_scored() {
+        // It scored IoU 1 and depth L1 0 against an empty prediction: a perfect score from no object.
+        let empty = DepthMask::empty(16);
+        assert_eq!(view_metrics(&empty, &empty, 2.0, 0.8), None);
+        assert_eq!(view_metrics(&map(2.0, |i| i < 6), &empty, 2.0, 0.8), None);
     }
 
     #[test]
@@ -107,11 +117,11 @@ mod tests {
         // Same masks, depth off by 0.1 units, diameter 0.5: 0.2 diameters.
         let truth = map(2.0, |i| i < 8);
         let shifted = map(2.1, |i| i < 8);
-        assert!((view_metrics(&shifted, &truth, 2.0, 0.5).depth_l1 - 0.2).abs() < 1e-6);
+        assert!((view_metrics(&shifted, &truth, 2.0, 0.5).unwrap().depth_l1 - 0.2).abs() < 1e-6);
         // The prediction misses half the mask: those 4 pixels cost |far − 2.0| = 0.25 units = 0.5 d,
         // the other 4 cost 0.2 d; mean over the union of 8.
         let half = map(2.1, |i| i < 4);
-        let m = view_metrics(&half, &truth, 2.0, 0.5);
+        let m = view_metrics(&half, &truth, 2.0, 0.5).unwrap();
         assert!((m.depth_l1 - (4.0 * 0.2 + 4.0 * 0.5) / 8.0).abs() < 1e-6, "{m:?}");
         assert!((m.mask_iou - 0.5).abs() < 1e-12);
     }

@@ -38,6 +38,8 @@ pub struct ObjectReport {
     pub reference_views: Vec<usize>,
     /// How many target views were rendered.
     pub target_views: usize,
+    /// How many of them have an empty true mask: they are left out of the means (nothing to score).
+    pub empty_views: usize,
     /// The network's metrics.
     #[serde(flatten)]
     pub model: Metrics,
@@ -53,6 +55,8 @@ pub struct Report {
     pub model: Metrics,
     /// Objects evaluated.
     pub objects: usize,
+    /// Target views with an empty true mask, all objects together, left out of the means.
+    pub empty_views: usize,
     /// Reference views per object.
     pub ref_views: usize,
     /// The baselines.
@@ -83,6 +87,7 @@ impl Report {
         Report {
             model: mean(|o| o.model),
             objects: per_object.len(),
+            empty_views: per_object.iter().map(|o| o.empty_views).sum(),
             ref_views,
             baselines: Baselines {
                 sphere: mean(|o| o.baselines.sphere),
@@ -184,6 +189,7 @@ mod tests {
             diameter: 0.7,
             reference_views: vec![0, 3],
             target_views: 4,
+            empty_views: 1,
             model: m(model),
             baselines: Baselines { sphere: m(sphere), nearest_view: m(0.5) },
         }
@@ -204,6 +210,7 @@ mod tests {
         assert!((json["depth_l1"].as_f64().unwrap() - 0.2).abs() < 1e-12);
         assert!((json["mask_iou"].as_f64().unwrap() - 0.8).abs() < 1e-12);
         assert_eq!((json["objects"].as_u64(), json["ref_views"].as_u64()), (Some(2), Some(2)));
+        assert_eq!((json["empty_views"].as_u64(), json["per_object"][0]["empty_views"].as_u64()), (Some(2), Some(1)));
         assert!((json["baselines"]["sphere"]["depth_l1"].as_f64().unwrap() - 0.3).abs() < 1e-12);
         assert!((json["baselines"]["nearest_view"]["mask_iou"].as_f64().unwrap() - 0.5).abs() < 1e-12);
         assert_eq!(json["per_object"][1]["key"], "b");

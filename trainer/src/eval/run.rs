@@ -47,9 +47,16 @@ pub fn eval_recon(options: &EvalOptions) -> Result<Report, EvalError> {
     if options.ref_views == 0 {
         return Err(EvalError::Options("--ref-views must be at least 1".into()));
     }
+    if options.objects == Some(0) {
+        return Err(EvalError::Options("--objects must be at least 1".into()));
+    }
+    let source = ObjectSource::open(&options.data)?;
+    if source.is_empty() {
+        let reason = format!("no objects to evaluate in {} (its readable shards hold none)", options.data.display());
+        return Err(EvalError::Options(reason));
+    }
     let device = worker_devices(1, 0).swap_remove(0);
     let loaded = load_model(&options.checkpoint, options.config.as_deref(), &device)?;
-    let source = ObjectSource::open(&options.data)?;
     let count = options.objects.unwrap_or(usize::MAX).min(source.len());
     let (size, dist) = (loaded.config.image_size, loaded.config.camera_dist as f32);
     let (mut per_object, mut rows) = (Vec::with_capacity(count), Vec::new());
@@ -97,7 +104,7 @@ pub fn evaluate_object(
     )?;
     let ref_poses: Vec<Rigid> = refs.iter().map(|&r| views[r].camera.camera_from_object).collect();
     let camera = |v: &CroppedView| CropCamera::of(&v.camera, size as u32);
-    let (mut model_m, mut sphere_m, mut nearest_m, mut rows) = (vec![], vec![], vec![], vec![]);
+    let (mut model_m, mut sphere_m, mut nearest_m, mut rows, mut empty_views) = (vec![], vec![], vec![], vec![], 0);
     for (target, predicted) in targets.iter().zip(predicted) {
         let nearest = &views[refs[nearest_in_rotation(&target.camera.camera_from_object, &ref_poses).unwrap_or(0)]];
         let to = camera(target);
@@ -110,11 +117,20 @@ pub fn evaluate_object(
             sphere: sphere(&to, 0.5 * object.diameter),
             nearest_view: reproject(&DepthMask::from_crop(nearest), &camera(nearest), &to),
         };
-        let score = |m: &DepthMask| view_metrics(m, &row.truth, row.t_z, row.diameter);
-        model_m.push(score(&row.predicted));
-        sphere_m.push(score(&row.sphere));
-        nearest_m.push(score(&row.nearest_view));
+        let scores = [&row.predicted, &row.sphere, &row.nearest_view]
+            .map(|m| view_metrics(m, &row.truth, row.t_z, row.diameter));
+        if let [Some(model), Some(sphere), Some(nearest)] = scores {
+            model_m.push(model);
+            sphere_m.push(sphere);
+            nearest_m.push(nearest);
+        } else {
+            empty_views += 1; // an empty true mask: nothing to score
+        }
         rows.push(row);
+    }
+    if model_m.is_empty() {
+        let reason = format!("all {} target views have an empty true mask: nothing to score", targets.len());
+        return Err(EvalError::Object { shard: object.shard.clone(), key: object.key.clone(), reason });
     }
     let report = ObjectReport {
         key: object.key.clone(),
@@ -122,6 +138,7 @@ pub fn evaluate_object(
         diameter: object.diameter,
         reference_views: refs,
         target_views: targets.len(),
+        empty_views,
         model: Metrics::mean(&model_m),
         baselines: Baselines { sphere: Metrics::mean(&sphere_m), nearest_view: Metrics::mean(&nearest_m) },
     };
@@ -268,6 +285,43 @@ mod tests {
         // Pointed at that shard alone: an error naming it.
         let err = eval_recon(&options(&model_dir, &truncated, &out)).unwrap_err().to_string();
         assert!(err.contains("shard-000001.tar") && err.contains("truncated"), "{err}");
+    }
+
+    #[test]
+    fn zero_objects_are_an_error() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (data, model_dir, out) = (tmp.path().join("data"), tmp.path().join("model"), tmp.path().join("out"));
+        export(&model_dir);
+        write_spheres(&data, &smoke(), 2, 5);
+        let options = options(&model_dir, &data, &out);
+        let err = eval_recon(&EvalOptions { objects: Some(0), ..options.clone() }).unwrap_err().to_string();
+        assert!(err.contains("--objects"), "{err}");
+        let empty = tmp.path().join("empty");
+        write_spheres(&empty, &smoke(), 0, 5);
+        let err = eval_recon(&EvalOptions { data: empty, ..options }).unwrap_err().to_string();
+        assert!(err.contains("no objects"), "{err}");
+    }
+
+    #[test]
+    fn views_with_an_empty_true_mask_are_left_out_of_the_means() {
+        let dir = tempfile::tempdir().unwrap();
+        write_spheres(dir.path(), &smoke(), 1, 7);
+        let mut object = load(dir.path(), 0);
+        let positions: Vec<_> =
+            object.views.iter().map(|v| v.camera.camera_from_object.inverse().translation).collect();
+        let refs = farthest_point_sampling(&positions, 3);
+        let target = (0..7).find(|v| !refs.contains(v)).unwrap();
+        object.views[target].mask.data.fill(0.0);
+        let device = Device::flex();
+        let model = init_model(&smoke(), 1, &device).unwrap();
+        let (report, _) = evaluate_object(&model, &object, 3, false, &device).unwrap();
+        // The sphere is perfect on the three other targets; an empty truth is not scored at all.
+        assert_eq!(report.baselines.sphere.mask_iou, 1.0, "{report:?}");
+        assert_eq!((report.target_views, report.empty_views), (4, 1));
+        // With every target empty, the object has no score: an error naming it.
+        object.views.iter_mut().for_each(|v| v.mask.data.fill(0.0));
+        let err = evaluate_object(&model, &object, 3, false, &device).unwrap_err().to_string();
+        assert!(err.contains("sphere0") && err.contains("empty true mask"), "{err}");
     }
 
     #[test]
