@@ -74,9 +74,15 @@ fn eval_recon_reports_the_network_and_both_baselines() {
     ok(by_env.args(["--ref-views", "3", "--objects", "2"]).output().unwrap());
     assert_eq!(report(&env_out)["per_object"][1]["depth_l1"], r["per_object"][1]["depth_l1"]);
 
-    // No objects is an error (it printed a report of -0.0 and exited 0).
+    // No objects is an error (it printed a report of -0.0 and exited 0), and so is an output folder
+    // that is a file, before the network is even loaded.
     let none = eval(&run, &data, &tmp.path().join("none"), &["--objects", "0"]);
     assert!(!none.status.success() && String::from_utf8_lossy(&none.stderr).contains("--objects"));
+    let file = tmp.path().join("bad.toml");
+    std::fs::write(&file, "").unwrap();
+    let to_file = eval(&tmp.path().join("nowhere"), &data, &file, &[]);
+    let stderr = String::from_utf8_lossy(&to_file.stderr);
+    assert!(!to_file.status.success() && stderr.contains("bad.toml is a file"), "{stderr}");
 
     let missing = eval(&tmp.path().join("nowhere"), &data, &out, &[]);
     assert!(!missing.status.success());

@@ -108,6 +108,13 @@ fn register_estimate_and_evaluate_on_shards() {
     }
     assert_eq!(std::fs::read_dir(report.join("overlays")).unwrap().count(), 2);
 
+    // An output folder that is a file is named as such.
+    let file = tmp.path().join("camera.json");
+    let mut to_file = bin();
+    to_file.args(["evaluate", "--format", "shards", "--dataset"]).arg(&data).arg("--out").arg(&file);
+    let stderr = failure(to_file.arg("--checkpoint").arg(&run).arg("--config").arg(&search));
+    assert!(stderr.contains("camera.json") && stderr.contains("is a file"), "{stderr}");
+
     // Bad input names the file: a camera without depth_scale, a missing latent object.
     let camera = tmp.path().join("camera.json");
     let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&camera).unwrap()).unwrap();
@@ -115,10 +122,23 @@ fn register_estimate_and_evaluate_on_shards() {
     std::fs::write(&camera, json.to_string()).unwrap();
     let failed = estimate.output().unwrap();
     assert!(!failed.status.success() && String::from_utf8_lossy(&failed.stderr).contains("depth_scale"));
+    // The output path is checked before anything is loaded or searched.
+    let mut early = bin();
+    early.args(["estimate", "--object", "nowhere.latent", "--color", "c", "--depth", "d", "--mask", "m"]);
+    let stderr = failure(early.args(["--camera", "c", "--out"]).arg(tmp.path().join("camera.json/pose.json")));
+    assert!(stderr.contains("camera.json") && stderr.contains("is a file"), "{stderr}");
     let mut missing = bin();
     missing.args(["estimate", "--object", "nowhere.latent", "--color", "c", "--depth", "d", "--mask", "m"]);
     let failed = missing.args(["--camera", "c", "--out", "o"]).output().unwrap();
     assert!(!failed.status.success() && String::from_utf8_lossy(&failed.stderr).contains("nowhere.latent"));
+}
+
+/// stderr of a command that must fail.
+fn failure(command: &mut std::process::Command) -> String {
+    let out = command.output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "the command succeeded: {}{stderr}", String::from_utf8_lossy(&out.stdout));
+    stderr
 }
 
 /// A BOP dataset with one object (a 0.1 m cube's 8 corners) in two test images.

@@ -342,4 +342,13 @@ mod tests {
         std::fs::remove_file(&index_path).unwrap();
         assert_eq!(run(tiny(), dir.path()).unwrap().shards_written, 1);
     }
+
+    #[test]
+    fn an_output_path_that_is_a_file_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("out");
+        std::fs::write(&file, b"x").unwrap();
+        let err = run(tiny(), &file).unwrap_err().to_string();
+        assert!(err.contains("out is a file"), "{err}");
+    }
 }

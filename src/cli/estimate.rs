@@ -9,6 +9,7 @@ use clap::Args;
 use image::ImageReader;
 use latentfusion_core::Camera;
 use latentfusion_core::camera::CameraJson;
+use latentfusion_core::fsutil::prepare_file;
 use latentfusion_pose::config::PoseConfig;
 use latentfusion_pose::estimate::estimate;
 use latentfusion_pose::evaluate::{save_png, to_query, unscaled};
@@ -50,6 +51,11 @@ pub struct EstimateArgs {
 
 /// Runs the estimate and writes POSE.json and its overlay.
 pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
+    // The outputs first: a bad --out fails now, not after the search.
+    let overlay = args.out.with_extension("png");
+    for path in [&args.out, &overlay] {
+        prepare_file(path).with_context(|| format!("--out {}", args.out.display()))?;
+    }
     args.config.as_deref().map_or(Ok(()), super::scale::check)?;
     let config = args.config.as_deref().map_or(Ok(PoseConfig::default()), PoseConfig::load)?;
     let object = LatentObject::load(&args.object)?;
@@ -67,7 +73,6 @@ pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
     let out = json!({"R": rows.as_flattened(), "t": [t.x, t.y, t.z], "score": found.score(), "loss": found.loss, "time": found.seconds});
     latentfusion_core::fsutil::write_atomic(&args.out, serde_json::to_string_pretty(&out)?.as_bytes())
         .with_context(|| format!("writing {}", args.out.display()))?;
-    let overlay = args.out.with_extension("png");
     save_png(&overlay, &draw_outline(&view.color, &query.intrinsics, &renderer, &found.pose))?;
     println!(
         "t = [{:.4}, {:.4}, {:.4}], score {:.4}, {:.2} s -> {}, {}",

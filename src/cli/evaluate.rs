@@ -7,6 +7,7 @@ use anyhow::Context;
 use burn::tensor::Device;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use latentfusion_core::fsutil::create_dir_all;
 use latentfusion_pose::config::PoseConfig;
 use latentfusion_pose::evaluate::{EvaluateOptions, evaluate, objects_table};
 use latentfusion_pose::readers::{BopDataset, MopedDataset, PoseDataset, ShardDataset};
@@ -59,6 +60,7 @@ pub struct EvaluateArgs {
 
 /// Runs the evaluation and prints the table.
 pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
+    create_dir_all(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
     args.config.as_deref().map_or(Ok(()), super::scale::check)?;
     let mut config = args.config.as_deref().map_or(Ok(PoseConfig::default()), PoseConfig::load)?;
     config.ref_views = args.ref_views.unwrap_or(config.ref_views);

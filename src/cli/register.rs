@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use burn::tensor::Device;
 use clap::Args;
+use latentfusion_core::fsutil::prepare_file;
 use latentfusion_pose::latent::LatentObject;
 use latentfusion_pose::readers::{PoseDataset, Role, ShardDataset};
 use latentfusion_trainer::eval::load_model;
@@ -34,6 +35,7 @@ pub struct RegisterArgs {
 
 /// Builds and saves the latent object.
 pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
+    prepare_file(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
     let device = Device::flex();
     let checkpoint = resolve_checkpoint(args.checkpoint)?;
     let loaded = load_model(&checkpoint, None, &device).with_context(|| format!("loading {}", checkpoint.display()))?;

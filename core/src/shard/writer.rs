@@ -12,7 +12,7 @@ use super::index::{
     BLOCK, FORMAT, ObjectEntry, ShardIndex, VERSION, ViewPart, object_member, validate_key, view_member,
 };
 use super::{index_name, shard_name};
-use crate::fsutil::{rename_durably, tmp_path, write_atomic};
+use crate::fsutil::{create_dir_all, rename_durably, tmp_path, write_atomic};
 
 /// What [`ShardWriter::finish`] wrote.
 #[derive(Clone, Debug, PartialEq)]
@@ -45,7 +45,7 @@ pub struct ShardWriter {
 impl ShardWriter {
     /// Starts shard `index` in `dir` (created if needed); `meta` goes into the index file.
     pub fn create(dir: &Path, index: usize, meta: serde_json::Value) -> Result<ShardWriter, ShardError> {
-        std::fs::create_dir_all(dir).map_err(|e| ShardError::io(dir, e))?;
+        create_dir_all(dir).map_err(|e| ShardError::io(dir, e))?;
         let tmp = tmp_path(&dir.join(shard_name(index)));
         let file = File::create(&tmp).map_err(|e| ShardError::io(&tmp, e))?;
         Ok(ShardWriter {

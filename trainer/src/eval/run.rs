@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use burn::tensor::{Device, Tensor};
 use glam::Mat3;
+use latentfusion_core::fsutil::create_dir_all;
 use latentfusion_core::{Camera, Rigid};
 
 use super::EvalError;
@@ -50,6 +51,8 @@ pub fn eval_recon(options: &EvalOptions) -> Result<Report, EvalError> {
     if options.objects == Some(0) {
         return Err(EvalError::Options("--objects must be at least 1".into()));
     }
+    // The output folder first: a file in its place fails now, not after the whole evaluation.
+    create_dir_all(&options.out).map_err(|source| EvalError::Io { path: options.out.clone(), source })?;
     let source = ObjectSource::open(&options.data)?;
     if source.is_empty() {
         let reason = format!("no objects to evaluate in {} (its readable shards hold none)", options.data.display());
@@ -70,7 +73,6 @@ pub fn eval_recon(options: &EvalOptions) -> Result<Report, EvalError> {
             rows.extend(object_rows.into_iter().take(GRID_VIEWS));
         }
     }
-    std::fs::create_dir_all(&options.out).map_err(|source| EvalError::Io { path: options.out.clone(), source })?;
     let report = Report::new(per_object, options.ref_views, &loaded.weights, &options.data, source.skipped(), size);
     report.write(&options.out)?;
     write_png(&predictions_grid(&rows, size), &options.out.join("predictions.png"))?;
@@ -322,6 +324,18 @@ mod tests {
         object.views.iter_mut().for_each(|v| v.mask.data.fill(0.0));
         let err = evaluate_object(&model, &object, 3, false, &device).unwrap_err().to_string();
         assert!(err.contains("sphere0") && err.contains("empty true mask"), "{err}");
+    }
+
+    #[test]
+    fn an_output_path_that_is_a_file_is_refused_before_any_work() {
+        let dir = tempfile::tempdir().unwrap();
+        write_spheres(dir.path(), &smoke(), 1, 3);
+        let file = dir.path().join("report");
+        std::fs::write(&file, "not a folder").unwrap();
+        // The checkpoint does not exist either: the output is checked first.
+        let err = eval_recon(&options(&dir.path().join("nothing.safetensors"), dir.path(), &file)).unwrap_err();
+        let err = err.to_string();
+        assert!(err.contains("report") && err.contains("is a file"), "{err}");
     }
 
     #[test]
