@@ -115,9 +115,27 @@ fn register_estimate_and_evaluate_on_shards() {
     let stderr = failure(to_file.arg("--checkpoint").arg(&run).arg("--config").arg(&search));
     assert!(stderr.contains("camera.json") && stderr.contains("is a file"), "{stderr}");
 
-    // Bad input names the file: a camera without depth_scale, a missing latent object.
+    // Bad input names the file: a camera without depth_scale or with depth_scale 0 (it used to read
+    // as "no valid depth on its mask"), an 8-bit depth PNG (it used to be scaled by 257 and searched).
     let camera = tmp.path().join("camera.json");
-    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&camera).unwrap()).unwrap();
+    let good_camera = std::fs::read(&camera).unwrap();
+    let mut json: serde_json::Value = serde_json::from_slice(&good_camera).unwrap();
+    json["depth_scale"] = serde_json::json!(0.0);
+    std::fs::write(&camera, json.to_string()).unwrap();
+    let stderr = failure(&mut estimate);
+    assert!(stderr.contains("camera.json") && stderr.contains("depth_scale"), "{stderr}");
+    std::fs::write(&camera, &good_camera).unwrap();
+    let depth8 = tmp.path().join("depth8.png");
+    image::open(tmp.path().join("depth.png")).unwrap().to_luma8().save(&depth8).unwrap();
+    let mut with_depth8 = bin();
+    with_depth8.args(["estimate", "--object"]).arg(&latent).arg("--checkpoint").arg(&run).arg("--config").arg(&search);
+    for (part, path) in
+        [("color", tmp.path().join("color.png")), ("depth", depth8), ("mask", tmp.path().join("mask.png"))]
+    {
+        with_depth8.arg(format!("--{part}")).arg(path);
+    }
+    let stderr = failure(with_depth8.arg("--camera").arg(&camera).arg("--out").arg(&pose));
+    assert!(stderr.contains("depth8.png") && stderr.contains("16-bit"), "{stderr}");
     json.as_object_mut().unwrap().remove("depth_scale");
     std::fs::write(&camera, json.to_string()).unwrap();
     let failed = estimate.output().unwrap();

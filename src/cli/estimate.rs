@@ -1,20 +1,18 @@
 //! `latentfusion estimate`: the pose of a registered object in one RGB-D image with its mask;
 //! writes POSE.json (R row-major, t in the depth's units, score, time) and an overlay PNG next to it.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use burn::tensor::Device;
 use clap::Args;
-use image::ImageReader;
-use latentfusion_core::Camera;
-use latentfusion_core::camera::CameraJson;
 use latentfusion_core::fsutil::prepare_file;
 use latentfusion_pose::config::PoseConfig;
 use latentfusion_pose::estimate::estimate;
 use latentfusion_pose::evaluate::{save_png, to_query, unscaled};
 use latentfusion_pose::latent::{LatentObject, NetworkRenderer};
 use latentfusion_pose::overlay::draw_outline;
+use latentfusion_pose::query::{QueryFiles, load_query};
 use latentfusion_trainer::eval::load_model;
 use serde_json::json;
 
@@ -35,7 +33,7 @@ pub struct EstimateArgs {
     /// Object mask PNG (non-zero on the object).
     #[arg(long)]
     mask: PathBuf,
-    /// Camera JSON (intrinsics K, width, height, depth_scale; its pose is ignored).
+    /// Camera JSON (intrinsics K, width, height, depth_scale > 0; its pose is ignored).
     #[arg(long)]
     camera: PathBuf,
     /// Where to write the pose; the overlay goes to the same name with .png.
@@ -59,12 +57,13 @@ pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
     args.config.as_deref().map_or(Ok(()), super::scale::check)?;
     let config = args.config.as_deref().map_or(Ok(PoseConfig::default()), PoseConfig::load)?;
     let object = LatentObject::load(&args.object)?;
+    let files = QueryFiles { color: args.color, depth: args.depth, mask: args.mask, camera: args.camera };
+    let view = load_query(&files)?;
     let device = Device::flex();
     let checkpoint = resolve_checkpoint(args.checkpoint.clone())?;
     let loaded = load_model(&checkpoint, None, &device).with_context(|| format!("loading {}", checkpoint.display()))?;
     let renderer = NetworkRenderer::new(loaded.model, &loaded.config, &object, &device)
         .with_context(|| format!("{} does not fit {}", args.object.display(), checkpoint.display()))?;
-    let view = read_view(&args)?;
     let query = to_query(&view, object.object_scale);
     let found = estimate(&renderer, &query, &config).context("searching the pose")?;
     let pose = unscaled(&found.pose, object.object_scale);
@@ -85,38 +84,4 @@ pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
         overlay.display()
     );
     Ok(())
-}
-
-/// The query images as a view (depth in the camera JSON's units).
-fn read_view(args: &EstimateArgs) -> anyhow::Result<latentfusion_core::View> {
-    let name = args.camera.display().to_string();
-    let text = std::fs::read_to_string(&args.camera).with_context(|| format!("reading {name}"))?;
-    let json: CameraJson = serde_json::from_str(&text).with_context(|| format!("{name}: not a camera JSON"))?;
-    let camera = Camera::from_json(&json, &name)?;
-    let depth_scale = json.depth_scale.with_context(|| {
-        format!("{name}: no depth_scale (depth units per count of the 16-bit depth PNG, e.g. 0.001 for millimetres)")
-    })?;
-    let open = |p: &Path| -> anyhow::Result<image::DynamicImage> {
-        ImageReader::open(p)
-            .with_context(|| format!("opening {}", p.display()))?
-            .decode()
-            .with_context(|| format!("decoding {}", p.display()))
-    };
-    let color = open(&args.color)?.to_rgb8();
-    let mask = open(&args.mask)?.to_luma8();
-    let depth16 = open(&args.depth)?.to_luma16();
-    let (w, h) = color.dimensions();
-    for (name, dims) in [("mask", mask.dimensions()), ("depth", depth16.dimensions())] {
-        anyhow::ensure!(dims == (w, h), "{name} is {}x{}, the colour image {w}x{h}", dims.0, dims.1);
-    }
-    anyhow::ensure!(
-        (camera.intrinsics.width, camera.intrinsics.height) == (w, h),
-        "{}: camera is {}x{}, the images {w}x{h}",
-        args.camera.display(),
-        camera.intrinsics.width,
-        camera.intrinsics.height
-    );
-    let depth =
-        image::ImageBuffer::from_fn(w, h, |x, y| image::Luma([f32::from(depth16.get_pixel(x, y).0[0]) * depth_scale]));
-    Ok(latentfusion_core::View { color, depth, mask, camera })
 }

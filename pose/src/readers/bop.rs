@@ -99,7 +99,7 @@ impl PoseDataset for BopDataset {
             depth: dir.join(format!("depth/{:06}.png", frame.im_id)),
             mask: dir.join(format!("mask_visib/{:06}_{:06}.png", frame.im_id, frame.gt_index)),
         };
-        load_view(&files, frame)
+        load_view(&files, &frame.camera, frame.depth_unit)
     }
 }
 

@@ -9,7 +9,7 @@ use latentfusion_core::Camera;
 use latentfusion_core::camera::CameraJson;
 use latentfusion_core::view::{DepthImage, View};
 
-use super::{FrameRef, ReaderError};
+use super::ReaderError;
 
 /// An image size and a row-major K, in pixels.
 pub(crate) struct Pinhole {
@@ -61,13 +61,15 @@ pub(crate) struct ViewFiles {
     pub(crate) mask: PathBuf,
 }
 
-/// Decodes a view's files: depth = count · `frame.depth_unit`, mask 0/255; all images must have the
-/// camera's size.
-pub(crate) fn load_view(files: &ViewFiles, frame: &FrameRef) -> Result<View, ReaderError> {
+/// Decodes a view's files, the one loader of views stored as image files: the BOP and MOPED frames
+/// and `estimate`'s query ([`crate::query::load_query`]). Depth = count · `depth_unit` of a 16-bit
+/// grayscale PNG (an 8-bit or colour depth image is an error naming the file, never rescaled), the
+/// colour becomes 8-bit RGB, the mask 0/255 (non-zero = object); every image must have the camera's size.
+pub(crate) fn load_view(files: &ViewFiles, camera: &Camera, depth_unit: f64) -> Result<View, ReaderError> {
     let color = open_image(&files.color)?.to_rgb8();
     let depth: DepthImage = match open_image(&files.depth)? {
         DynamicImage::ImageLuma16(raw) => ImageBuffer::from_fn(raw.width(), raw.height(), |x, y| {
-            Luma([(f64::from(raw.get_pixel(x, y).0[0]) * frame.depth_unit) as f32])
+            Luma([(f64::from(raw.get_pixel(x, y).0[0]) * depth_unit) as f32])
         }),
         other => {
             let reason = format!("expected 16-bit grayscale, found {:?}", other.color());
@@ -76,7 +78,7 @@ pub(crate) fn load_view(files: &ViewFiles, frame: &FrameRef) -> Result<View, Rea
     };
     let mut mask = open_image(&files.mask)?.to_luma8();
     mask.pixels_mut().for_each(|p| p.0[0] = if p.0[0] > 0 { 255 } else { 0 });
-    let k = &frame.camera.intrinsics;
+    let k = &camera.intrinsics;
     let sizes =
         [(&files.color, color.dimensions()), (&files.depth, depth.dimensions()), (&files.mask, mask.dimensions())];
     for (path, size) in sizes {
@@ -85,7 +87,7 @@ pub(crate) fn load_view(files: &ViewFiles, frame: &FrameRef) -> Result<View, Rea
             return Err(ReaderError::field(path, "size", reason));
         }
     }
-    Ok(View { color, depth, mask, camera: frame.camera })
+    Ok(View { color, depth, mask, camera: *camera })
 }
 
 /// The sub-folders of `dir`, sorted by name.

@@ -96,7 +96,7 @@ impl PoseDataset for MopedDataset {
     fn load(&self, frame: &FrameRef) -> Result<View, ReaderError> {
         let file = |folder: &str, ext: &str| frame.scene_dir.join(format!("{folder}/{:06}.{ext}", frame.im_id));
         let files = ViewFiles { color: file("color", "jpg"), depth: file("depth", "png"), mask: file("mask", "png") };
-        load_view(&files, frame)
+        load_view(&files, &frame.camera, frame.depth_unit)
     }
 }
 
