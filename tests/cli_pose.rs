@@ -219,6 +219,15 @@ fn metrics_scores_a_bop_results_file() {
     assert_eq!(block["rete_5deg_5cm"].as_f64(), Some(100.0), "{m}");
     assert_eq!(m["mean"], m["objects"]["1"], "one object: the mean is that object");
 
+    // A row of a scene the dataset does not have is an error naming its line (it was dropped).
+    std::fs::write(&csv, format!("{results}7,0,1,0.9,1 0 0 0 1 0 0 0 1,0 0 800,0.5\n")).unwrap();
+    let stderr = failure(&mut metrics);
+    assert!(stderr.contains("line 4") && stderr.contains("scene_id") && stderr.contains('7'), "{stderr}");
+    // So is a rotation that is not one (5·I scored as a perfect pose).
+    std::fs::write(&csv, results.replace("1,1,1,0.8,1 0 0 0 1 0 0 0 1", "1,1,1,0.8,5 0 0 0 5 0 0 0 5")).unwrap();
+    let stderr = failure(&mut metrics);
+    assert!(stderr.contains("line 3") && stderr.contains("`R`"), "{stderr}");
+
     // A missing estimate is a miss, not a skipped frame.
     std::fs::write(&csv, results.lines().take(2).collect::<Vec<_>>().join("\n")).unwrap();
     ok(metrics.output().unwrap());

@@ -12,6 +12,6 @@ pub mod symmetry;
 pub use auc::{auc_101, auc_exact, auc_lf, recall};
 pub use bop::{MSPD_THRESHOLDS, MSSD_THRESHOLDS, average_recall, mspd, mspd_ar, mssd, mssd_ar};
 pub use points::{Pose64, add, add_zflip, adds, proj2d, rotation_error_deg, translation_error};
-pub use results::{BopResult, ResultsError, read_results, write_results};
+pub use results::{BopResult, ResultsError, check_known_ids, read_results, write_results};
 pub use summary::{EvalObject, FrameErrors, MetricsBlock, MetricsReport, summarize};
 pub use symmetry::{ContinuousSymmetry, MAX_SYM_DISC_STEP, SymmetryTransform, symmetry_transforms};

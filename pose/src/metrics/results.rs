@@ -1,11 +1,16 @@
 //! The BOP results CSV (bop_toolkit `inout.load_bop_results` / `save_bop_results`): the header
 //! `scene_id,im_id,obj_id,score,R,t,time`, R as 9 space-separated values row-major, t in mm, time in s.
 
+use std::collections::BTreeSet;
 use std::path::Path;
 use std::str::FromStr;
 
+use glam::DMat3;
 use latentfusion_core::Rigid;
 use latentfusion_core::fsutil::write_atomic;
+
+/// How far RᵀR of a result's R may be from I, per entry (core's camera.json check uses the same).
+pub const ROTATION_TOLERANCE: f64 = 1e-3;
 
 /// The header line of a BOP results file.
 pub const HEADER: [&str; 7] = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"];
@@ -87,8 +92,9 @@ pub enum ResultsError {
     },
 }
 
-/// Reads a BOP results CSV.
-pub fn read_results(path: &Path) -> Result<Vec<BopResult>, ResultsError> {
+/// Reads a BOP results CSV: each result with its 1-based line number. Every `R` must be a rotation
+/// matrix (RᵀR = I within [`ROTATION_TOLERANCE`] and det R > 0, like camera.json's check in core).
+pub fn read_results(path: &Path) -> Result<Vec<(u64, BopResult)>, ResultsError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|source| ResultsError::Io { path: name.clone(), source })?;
     let mut reader =
@@ -109,7 +115,7 @@ pub fn read_results(path: &Path) -> Result<Vec<BopResult>, ResultsError> {
         .map(|record| {
             let record = record.map_err(csv_error)?;
             let line = record.position().map_or(0, |p| p.line());
-            parse_record(&record).map_err(|(field, reason)| field_error(line, field, reason))
+            Ok((line, parse_record(&record).map_err(|(field, reason)| field_error(line, field, reason))?))
         })
         .collect()
 }
@@ -124,7 +130,7 @@ fn parse_record(record: &csv::StringRecord) -> Result<BopResult, (&'static str, 
         im_id: number(&record[1], HEADER[1])?,
         obj_id: number(&record[2], HEADER[2])?,
         score: finite(&record[3], HEADER[3])?,
-        rotation: values(&record[4], HEADER[4])?,
+        rotation: rotation(values(&record[4], HEADER[4])?)?,
         translation: values(&record[5], HEADER[5])?,
         time: finite(&record[6], HEADER[6])?,
     })
@@ -142,6 +148,41 @@ where
 fn finite(text: &str, field: &'static str) -> Result<f64, (&'static str, String)> {
     let v: f64 = number(text, field)?;
     if v.is_finite() { Ok(v) } else { Err((field, format!("`{text}` is not finite"))) }
+}
+
+/// `r`, row-major, if it is a rotation matrix.
+fn rotation(r: [f64; 9]) -> Result<[f64; 9], (&'static str, String)> {
+    let m = DMat3::from_cols_array(&r).transpose(); // the columns of the array are R's rows
+    if !(m.transpose() * m).abs_diff_eq(DMat3::IDENTITY, ROTATION_TOLERANCE) || m.determinant() <= 0.0 {
+        let reason = format!("{r:?} is not a rotation matrix (RᵀR = I within {ROTATION_TOLERANCE}, det R = 1)");
+        return Err((HEADER[4], reason));
+    }
+    Ok(r)
+}
+
+/// Checks that every result names an object and a scene of the dataset: other rows would be left
+/// out of the scores without a word. `rows` are [`read_results`]'s, `path` names the file.
+pub fn check_known_ids(
+    path: &Path,
+    rows: &[(u64, BopResult)],
+    objects: &BTreeSet<u32>,
+    scenes: &BTreeSet<u32>,
+) -> Result<(), ResultsError> {
+    let unknown = |line, field, what: &str, id| ResultsError::Field {
+        path: path.display().to_string(),
+        line,
+        field,
+        reason: format!("{what} {id} is not in the dataset"),
+    };
+    for &(line, ref r) in rows {
+        if !objects.contains(&r.obj_id) {
+            return Err(unknown(line, HEADER[2], "object", r.obj_id));
+        }
+        if !scenes.contains(&r.scene_id) {
+            return Err(unknown(line, HEADER[0], "scene", r.scene_id));
+        }
+    }
+    Ok(())
 }
 
 /// Exactly `N` space-separated finite values.
@@ -186,7 +227,17 @@ mod tests {
                 im_id: 17,
                 obj_id: 5,
                 score: 0.875,
-                rotation: [0.1, -0.2, 0.3, 1.0 / 3.0, 0.5, -0.6, 0.7, 0.8, 0.9e-7],
+                rotation: [
+                    1.0 / 3.0,
+                    -(8.0f64.sqrt()) / 3.0,
+                    0.9e-7,
+                    8.0f64.sqrt() / 3.0,
+                    1.0 / 3.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    1.0,
+                ],
                 translation: [-12.25, 3.0e-3, 812.123456789],
                 time: 1.5,
             },
@@ -206,8 +257,15 @@ mod tests {
         let path = dir.path().join("results/lf_lmo-test.csv");
         write_results(&path, &sample()).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
-        assert!(text.starts_with("scene_id,im_id,obj_id,score,R,t,time\n2,17,5,0.875,0.1 -0.2 0.3 "));
-        assert_eq!(read_results(&path).unwrap(), sample());
+        assert!(
+            text.starts_with(
+                "scene_id,im_id,obj_id,score,R,t,time\n2,17,5,0.875,0.3333333333333333 -0.9428090415820635 "
+            ),
+            "{text}"
+        );
+        let read: Vec<_> = read_results(&path).unwrap().into_iter().map(|(_, r)| r).collect();
+        assert_eq!(read, sample());
+        assert_eq!(read_results(&path).unwrap().iter().map(|(line, _)| *line).collect::<Vec<_>>(), [2, 3]);
     }
 
     #[test]
@@ -242,6 +300,11 @@ mod tests {
         assert!(e.contains("line 2") && e.contains("`columns`"), "{e}");
         let e = error_of(&format!("{header}1,2,3,NaN,1 0 0 0 1 0 0 0 1,0 0 500,0.1\n"));
         assert!(e.contains("`score`") && e.contains("not finite"), "{e}");
+        // 5·I is not a rotation (it was scored as a perfect pose), nor is a reflection.
+        let e = error_of(&format!("{header}{good}1,2,3,0.5,5 0 0 0 5 0 0 0 5,0 0 500,0.1\n"));
+        assert!(e.contains("line 3") && e.contains("`R`") && e.contains("rotation"), "{e}");
+        let e = error_of(&format!("{header}1,2,3,0.5,-1 0 0 0 1 0 0 0 1,0 0 500,0.1\n"));
+        assert!(e.contains("line 2") && e.contains("`R`") && e.contains("rotation"), "{e}");
         let e = error_of(&format!("scene_id,im_id,obj_id,R,t,time\n{good}"));
         assert!(e.contains("line 1") && e.contains("`header`"), "{e}");
         assert!(error_of("").contains("`header`"));

@@ -3,7 +3,7 @@
 //! models, `<split>/<6-digit scene>/scene_camera.json` and `scene_gt.json` for the frames, and
 //! `rgb/`, `depth/`, `mask_visib/` images. Millimetres become metres; depth = count · depth_scale mm.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use glam::{DMat3, DMat4, DVec3};
@@ -57,13 +57,22 @@ impl BopDataset {
         self.frames_of(split, None)
     }
 
+    /// The scene ids of a role's split (its folders with numeric names), ascending.
+    pub fn scene_ids(&self, role: Role) -> Result<BTreeSet<u32>, ReaderError> {
+        Ok(self.scenes(self.split(role))?.into_iter().map(|(id, _)| id).collect())
+    }
+
+    /// The scenes of `split`: (id, folder) of its folders with numeric names, by name.
+    fn scenes(&self, split: &str) -> Result<Vec<(u32, PathBuf)>, ReaderError> {
+        let dirs = subdirs(&self.root.join(split))?;
+        Ok(dirs.into_iter().filter_map(|dir| Some((file_name(&dir).parse().ok()?, dir))).collect())
+    }
+
     /// The frames of `split`, of object `only` when given.
     fn frames_of(&self, split: &str, only: Option<u32>) -> Result<Vec<FrameRef>, ReaderError> {
         let mut frames = Vec::new();
-        for dir in subdirs(&self.root.join(split))? {
-            if let Ok(scene_id) = file_name(&dir).parse() {
-                frames.extend(scene_frames(scene_id, &dir, only)?);
-            }
+        for (scene_id, dir) in self.scenes(split)? {
+            frames.extend(scene_frames(scene_id, &dir, only)?);
         }
         Ok(frames)
     }
