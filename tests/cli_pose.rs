@@ -159,6 +159,24 @@ fn failure(command: &mut std::process::Command) -> String {
     stderr
 }
 
+#[test]
+fn register_reads_crop_mode_shards() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, run) = data_and_model(tmp.path());
+    let crop = tmp.path().join("crop");
+    let mut generate = bin();
+    generate.args(["generate", "--config", "configs/smoke.toml", "--objects", "1", "--views", "8", "--out"]);
+    ok(generate.arg(&crop).output().unwrap());
+    let key = extract_view(&crop, 0, tmp.path());
+    let camera: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("camera.json")).unwrap()).unwrap();
+    assert!(camera["full_frame"].is_object(), "a crop-mode shard: {camera}");
+    let mut register = bin();
+    register.args(["register", "--views"]).arg(&crop).args(["--object", &key, "--ref-views", "4", "--out"]);
+    let text = ok(register.arg(tmp.path().join("crop.latent")).arg("--checkpoint").arg(&run).output().unwrap());
+    assert!(text.contains("4 of 8 views"), "{text}");
+}
+
 /// A BOP dataset with one object (a 0.1 m cube's 8 corners) in two test images.
 fn tiny_bop(root: &Path) {
     let models = root.join("models_eval");

@@ -13,7 +13,7 @@ use latentfusion_trainer::eval::load_model;
 
 use super::model::resolve_checkpoint;
 
-/// Reference views come from full-frame shards (`generate --mode full`) in object units.
+/// Reference views come from shards (full-frame or crop-mode) in object units.
 #[derive(Args, Debug)]
 pub struct RegisterArgs {
     /// A shard-NNNNNN.tar file or a folder of them.
@@ -46,8 +46,11 @@ pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
         .into_iter()
         .find(|&id| dataset.key(id).is_ok_and(|k| k == args.object))
         .with_context(|| format!("{}: no object with key {:?}", args.views.display(), args.object))?;
-    let views =
+    let mut views =
         dataset.frames(obj_id, Role::Reference)?.iter().map(|f| dataset.load(f)).collect::<Result<Vec<_>, _>>()?;
+    // A crop-mode view is the pinhole image of its own camera, whose K is the crop's (docs/shards.md):
+    // encoded as such a full frame, it is zoomed like one (its viewport would need the full frame's K).
+    views.iter_mut().for_each(|v| v.camera.viewport = None);
     let latent = LatentObject::build(&loaded.model, &loaded.config, &views, args.ref_views, 1.0, &device)
         .with_context(|| format!("encoding {:?}", args.object))?;
     latent.save(&args.out)?;
