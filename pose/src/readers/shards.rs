@@ -32,7 +32,7 @@ impl ShardDataset {
         let objects: Vec<_> =
             shards.iter().enumerate().flat_map(|(s, r)| r.objects().iter().map(move |o| (s, o.key.clone()))).collect();
         if objects.is_empty() {
-            return Err(ReaderError::field(dir, "shards", "no complete shard with objects"));
+            return Err(ReaderError::field(dir, "shards", "no readable shard with objects"));
         }
         Ok(ShardDataset { dir: dir.to_path_buf(), shards, objects })
     }

@@ -1,4 +1,4 @@
-//! The dataset of objects over the complete shards of a directory (docs/shards.md): random access
+//! The dataset of objects over the readable shards of a directory (docs/shards.md): random access
 //! through the shard indexes, distinct input and target views per sample, zoom and normalisation,
 //! input augmentations, and a held-out split by key hash.
 
