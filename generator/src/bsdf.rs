@@ -107,9 +107,9 @@ impl Bsdf {
     /// The BSDF with `wo` fixed: the terms that depend on wo only (Λ(wo), the diffuse coupling) are
     /// computed once, for evaluating many lights at one shading point.
     #[inline]
-    pub fn at(&self, wo: Vec3) -> BsdfAt<'_> {
+    pub fn at(&self, wo: Vec3) -> BsdfAt {
         let diffuse = self.diffuse * (Vec3::ONE - self.f0) * ((28.0 / 23.0) * FRAC_1_PI * schlick_complement(wo.z));
-        BsdfAt { bsdf: self, wo, lambda_o: self.spec.lambda(wo), diffuse }
+        BsdfAt { bsdf: *self, wo, lambda_o: self.spec.lambda(wo), diffuse }
     }
 
     /// Probability of sampling the specular lobe: its share of F0 vs ρd luminance, in [0.1, 0.9].
@@ -147,15 +147,16 @@ impl Bsdf {
 }
 
 /// A [`Bsdf`] at a fixed outgoing direction (see [`Bsdf::at`]).
-pub struct BsdfAt<'a> {
-    bsdf: &'a Bsdf,
+#[derive(Clone, Copy, Debug)]
+pub struct BsdfAt {
+    bsdf: Bsdf,
     wo: Vec3,
     lambda_o: f32,
     /// ρd(1 − F0)·28/(23π)·(1 − (1 − cosθo/2)⁵).
     diffuse: Vec3,
 }
 
-impl BsdfAt<'_> {
+impl BsdfAt {
     /// f(wo, wi) as [`Bsdf::f`]: coupled diffuse plus D·F·G/(4 cosθi cosθo), G height-correlated.
     #[inline]
     pub fn f(&self, wi: Vec3) -> Vec3 {

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use glam::{Vec2, Vec3, Vec3A};
 use obvhs::BvhBuildParams;
+use obvhs::bvh2::node::Bvh2Node;
 use obvhs::bvh2::{Bvh2, builder::build_bvh2_from_tris};
 use obvhs::ray::{Ray, RayHit};
 use obvhs::rt_triangle::RtTriangle;
@@ -60,8 +61,32 @@ impl Accel {
     /// True when something blocks `origin + t·dir` for t in (tmin, tmax) (shadow rays).
     #[inline]
     pub fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
-        let ray = Ray::new(origin.into(), dir.into(), tmin, tmax);
-        !self.bvh.ray_traverse_miss(ray, |r, id| self.tris[id].intersect(r))
+        self.occluded_ray(&Ray::new(origin.into(), dir.into(), tmin, tmax))
+    }
+
+    /// True when something blocks `ray` within (tmin, tmax): obvhs' any-hit traversal.
+    #[inline]
+    pub fn occluded_ray(&self, ray: &Ray) -> bool {
+        !self.bvh.ray_traverse_miss(*ray, |r, id| self.tris[id].intersect(r))
+    }
+
+    /// The BVH's nodes (the root first), for traversals of ray packets.
+    pub fn nodes(&self) -> &[Bvh2Node] {
+        &self.bvh.nodes
+    }
+
+    /// Whether `ray` meets the box of `node` before tmax (the box step of [`Accel::occluded_ray`]).
+    #[inline]
+    pub fn meets_box(&self, node: &Bvh2Node, ray: &Ray) -> bool {
+        node.aabb().intersect_ray(ray) < ray.tmax
+    }
+
+    /// Whether `ray` hits one of the triangles of leaf `node` before tmax (the leaf step of
+    /// [`Accel::occluded_ray`]).
+    #[inline]
+    pub fn leaf_hit(&self, node: &Bvh2Node, ray: &Ray) -> bool {
+        let prims = node.first_index as usize..(node.first_index + node.prim_count) as usize;
+        self.tris[prims].iter().any(|t| t.intersect(ray) < ray.tmax)
     }
 }
 

@@ -8,11 +8,12 @@ use latentfusion_core::{Camera, Rigid, View};
 use rayon::prelude::*;
 
 use super::accel::Hit;
+use super::direct::{direct, direct_band};
 use super::film::{Pixel, develop};
 use super::light::{Light, LightSet};
 use super::raster::{Raster, TILE_H};
 use super::sampler::PixelSampler;
-use super::scene::{Object, Shading};
+use super::scene::Object;
 
 /// How to render.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,6 +76,19 @@ pub fn render_with(
     seed: u64,
     primary: Primary,
 ) -> (View, u64) {
+    let batched = settings.spp == 1 && settings.bounces == 0;
+    render_view(object, camera, lights, settings, (seed, primary, batched))
+}
+
+/// [`render_with`]; `batched`: one sample at the pixel centre and direct light only, shaded a band
+/// at a time with packets of shadow rays ([`direct_band`]), else pixel by pixel (the same sums).
+pub(super) fn render_view(
+    object: &Object,
+    camera: &Camera,
+    lights: &[Light],
+    settings: &RenderSettings,
+    (seed, primary, batched): (u64, Primary, bool),
+) -> (View, u64) {
     let [x0, y0, x1, y1] = object.screen_bounds(camera);
     let ctx = ViewContext::new(object, camera, lights, settings, seed);
     let hits = ctx.centre_hits(primary, [x0, y0, x1, y1]);
@@ -87,8 +101,12 @@ pub fn render_with(
         .map(|(band, (band_pixels, hits))| {
             let top = y0 + band * TILE_H;
             let mut rays = hits.len() as u64;
-            for (i, (pixel, &hit)) in band_pixels.iter_mut().zip(hits).enumerate() {
-                *pixel = ctx.pixel(x0 + i % width, top + i / width, hit, &mut rays);
+            if batched {
+                ctx.shade_band([x0, top, width], hits, band_pixels, &mut rays);
+            } else {
+                for (i, (pixel, &hit)) in band_pixels.iter_mut().zip(hits).enumerate() {
+                    *pixel = ctx.pixel(x0 + i % width, top + i / width, hit, &mut rays);
+                }
             }
             rays
         })
@@ -143,6 +161,22 @@ impl<'a> ViewContext<'a> {
         (0..bands).into_par_iter().map(band).collect()
     }
 
+    /// Shades the band whose pixels are `out` (`rect` = [x0, top, width]), one sample at each centre
+    /// and direct light only: what [`ViewContext::pixel`] gives with spp 1 and no bounces.
+    fn shade_band(&self, [x0, top, width]: [usize; 3], hits: &[Option<Hit>], out: &mut [Pixel], rays: &mut u64) {
+        let points: Vec<_> = (hits.iter().enumerate())
+            .map(|(i, hit)| {
+                let centre = Vec2::new((x0 + i % width) as f32, (top + i / width) as f32) + 0.5;
+                hit.map(|hit| self.object.shade(&hit, self.ray(centre).dir.normalize()))
+            })
+            .collect();
+        let direct = direct_band(self.object, &self.lights, self.settings.shadows, &points, width, rays);
+        for (((pixel, hit), sh), l) in out.iter_mut().zip(hits).zip(&points).zip(direct) {
+            let color = sh.as_ref().map_or(Vec3::ZERO, |sh| self.lights.ambient * sh.albedo + l);
+            *pixel = Pixel { depth: hit.map_or(0.0, |h| h.t), hit: hit.is_some(), color };
+        }
+    }
+
     /// The camera ray through image position `p`.
     #[inline]
     fn ray(&self, p: Vec2) -> CameraRay {
@@ -185,7 +219,7 @@ impl<'a> ViewContext<'a> {
             if bounce == 0 {
                 l += self.lights.ambient * sh.albedo;
             }
-            l += throughput * self.direct(&sh, rays);
+            l += throughput * direct(self.object, &self.lights, self.settings.shadows, &sh, rays);
             if bounce == self.settings.bounces {
                 break;
             }
@@ -201,31 +235,6 @@ impl<'a> ViewContext<'a> {
                 Some(next) => hit = next,
                 None => break,
             }
-        }
-        l
-    }
-
-    /// Light from every point light, with a shadow ray each.
-    #[inline]
-    fn direct(&self, sh: &Shading, rays: &mut u64) -> Vec3 {
-        let mut l = Vec3::ZERO;
-        let bsdf = sh.bsdf.at(sh.wo);
-        for light in &self.lights.points {
-            let to_light = light.position - sh.p;
-            let d2 = to_light.length_squared();
-            let wi = to_light / d2.sqrt();
-            if wi.dot(sh.ng) <= 0.0 {
-                continue; // behind the surface
-            }
-            if self.settings.shadows {
-                let origin = sh.offset_origin(wi);
-                *rays += 1;
-                if self.object.accel.occluded(origin, wi, 0.0, (light.position - origin).length()) {
-                    continue;
-                }
-            }
-            let wi_local = sh.frame.to_local(wi);
-            l += bsdf.f(wi_local) * light.intensity * wi_local.z.abs() / d2;
         }
         l
     }

@@ -2,6 +2,7 @@
 //! integrator as separate small pieces, over one object per scene.
 
 pub mod accel;
+pub mod direct;
 pub mod film;
 pub mod grid;
 pub mod integrator;
@@ -10,6 +11,7 @@ pub mod material;
 pub mod raster;
 pub mod sampler;
 pub mod scene;
+pub mod shadow;
 
 pub use integrator::{Primary, RenderSettings, render, render_counted, render_with};
 pub use light::Light;

@@ -153,3 +153,29 @@ fn rasterised_output_is_identical_for_any_thread_count() {
     assert_eq!(a.depth.as_raw(), b.depth.as_raw());
     assert_eq!(a.mask.as_raw(), b.mask.as_raw());
 }
+
+#[test]
+fn band_shading_with_shadow_packets_gives_the_per_pixel_bytes() {
+    // Procedural objects under their random materials and 3-8 lights: the band path (packets of
+    // shadow rays) and the per-pixel path (one traversal per shadow ray) give the same bytes.
+    let cfg = GenerateConfig::default();
+    let mut rng = seed::rng(41, &[]);
+    for category in [Category::Chair, Category::Lamp, Category::Assembly] {
+        let (_, mut mesh) = random_object(&[category], &mut rng);
+        mesh.normalize(0.75);
+        let materials = sample_materials(&cfg, mesh.materials.len(), &TextureLibrary::procedural(), &mut rng);
+        let object = Object::new(mesh, materials);
+        for v in 0..2 {
+            let pose = sample_pose(&cfg, 0.375, &mut rng);
+            let lights = sample_lights(&cfg, pose.translation, &mut rng);
+            let camera = view_camera(&cfg, pose);
+            let settings = RenderSettings::default();
+            let run = |batched| {
+                super::integrator::render_view(&object, &camera, &lights, &settings, (v, Primary::Raster, batched))
+            };
+            let ((a, rays_a), (b, rays_b)) = (run(true), run(false));
+            assert_eq!(a.color.as_raw(), b.color.as_raw(), "{category:?} view {v}");
+            assert_eq!((a.depth.as_raw(), rays_a), (b.depth.as_raw(), rays_b), "{category:?} view {v}");
+        }
+    }
+}
