@@ -1,5 +1,5 @@
 //! `latentfusion eval-recon`: depth and mask of held-out objects rendered from N reference views,
-//! against the sphere and nearest-view baselines (issue 3 §5); writes `report.json` and
+//! against the sphere and nearest-view baselines (trainer's `eval::baselines`); writes `report.json` and
 //! `predictions.png`.
 
 use std::path::PathBuf;

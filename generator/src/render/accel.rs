@@ -1,5 +1,5 @@
 //! The acceleration structure: one obvhs BVH2 per object, built in object space once and reused for
-//! all of its views (rendering-notes §1.3: BVH2 with `fast_build` was fastest on object-sized meshes).
+//! all of its views (BVH2 with `fast_build` measured fastest on object-sized meshes).
 
 use std::time::Duration;
 

@@ -1,4 +1,4 @@
-//! MOPED (pose-metrics-and-peers §3, latentfusion-notes §6; the original's
+//! MOPED (the paper's dataset, Experiments on the MOPED Dataset; the original's
 //! `latentfusion/datasets/realsense.py`): one folder per object with `reference/<seq>/` and
 //! `evaluation/<seq>/` captures (`color/NNNNNN.jpg`, `depth/NNNNNN.png` in mm, `mask/NNNNNN.png`,
 //! `intrinsics.json`, `scene/trajectory.log`, `registration/`) and `reference/pointcloud_eval.ply`.

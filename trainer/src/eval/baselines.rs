@@ -1,4 +1,4 @@
-//! The two baselines of `eval-recon` (issue 3 §5; cpu-training-feasibility.md §1), rendered per
+//! The two baselines of `eval-recon` (what a network must beat to have learned shape), rendered per
 //! pixel of the S×S crop camera (the crop's K from [`Intrinsics::crop`] with the zoom viewport):
 //! - **sphere**: the object's bounding sphere (radius d/2 at the object origin), ray–sphere per pixel;
 //! - **nearest view**: a reference view's depth back-projected to object space and forward-warped

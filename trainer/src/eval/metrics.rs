@@ -1,4 +1,4 @@
-//! The reconstruction metrics of `eval-recon` (issue 3 §5), the same for the network and the
+//! The reconstruction metrics of `eval-recon`, the same for the network and the
 //! baselines: depth L1 over the union of the predicted and true masks, in units of the object's
 //! diameter, and mask IoU.
 //!

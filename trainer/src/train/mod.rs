@@ -1,4 +1,4 @@
-//! Training of the reconstruction network (paper §3.4, §4; latentfusion-notes §3.2; original
+//! Training of the reconstruction network (paper §3.4, §4; original
 //! `tools/train/train_reconstruct.py`): an explicit loop after Burn's custom-training-loop example
 //! (forward → backward → `GradientsParams` → data-parallel sum → global-norm clip → Adam), step
 //! checkpoints with bit-identical resume, metrics, plots and a safetensors export.

@@ -1,4 +1,4 @@
-//! Data-parallel gradients (burn-notes §4, issue 3 §4): the global batch of a step is cut into
+//! Data-parallel gradients (docs/scaling.md): the global batch of a step is cut into
 //! `accumulation` sequential groups, each group into one share per worker; every worker computes
 //! its share's gradients on its own device (threads sharing the CPU device, one per GPU with
 //! `cuda`), each share's loss is pre-scaled by its share of the objects, and the gradients are
