@@ -212,12 +212,21 @@ fn a_bad_mesh_is_skipped_and_listed_never_aborting_the_run() {
     assert_eq!(summary["failures"].as_array().unwrap().len(), 2);
     // Without the good mesh every object fails: the run lists them and exits 1.
     std::fs::remove_file(meshes.join("a_tri.obj")).unwrap();
-    let mut all_bad = generate(&tmp.path().join("e"), &["--meshes", meshes.to_str().unwrap(), "--objects", "3"]);
-    let out = all_bad.output().unwrap();
-    let (text, err) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert_eq!(out.status.code(), Some(1), "{text}{err}");
-    assert!(text.contains("3 failures") && text.contains("b_nan.obj"), "{text}");
-    assert!(err.contains("no object written") && err.contains("all 3 failed"), "{err}");
+    let empty = tmp.path().join("e");
+    // A shard of failures only is not written, so a rerun tries again instead of finding it complete.
+    for run in ["first", "rerun"] {
+        let out = generate(&empty, &["--meshes", meshes.to_str().unwrap(), "--objects", "3"]).output().unwrap();
+        let (text, err) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert_eq!(out.status.code(), Some(1), "{run}: {text}{err}");
+        assert!(text.contains("3 failures") && text.contains("b_nan.obj"), "{run}: {text}");
+        assert!(err.contains("no object written") && err.contains("all 3 failed"), "{run}: {err}");
+        let shards: Vec<_> = std::fs::read_dir(&empty)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.starts_with("shard-"))
+            .collect();
+        assert!(shards.is_empty(), "{run}: {shards:?}");
+    }
 }
 
 #[test]

@@ -68,7 +68,9 @@ fn register_estimate_and_evaluate_on_shards() {
     }
     ok(estimate.arg("--camera").arg(tmp.path().join("camera.json")).arg("--out").arg(&pose).output().unwrap());
     let p: serde_json::Value = serde_json::from_slice(&std::fs::read(&pose).unwrap()).unwrap();
-    let r: Vec<f64> = p["R"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let rows: Vec<Vec<f64>> = serde_json::from_value(p["R"].clone()).expect("R is camera.json's nested 3x3");
+    assert!(rows.iter().all(|row| row.len() == 3) && rows.len() == 3, "{p}");
+    let r = rows.concat();
     let det =
         r[0] * (r[4] * r[8] - r[5] * r[7]) - r[1] * (r[3] * r[8] - r[5] * r[6]) + r[2] * (r[3] * r[7] - r[4] * r[6]);
     assert!((det - 1.0).abs() < 1e-4, "R is a rotation: {p}");

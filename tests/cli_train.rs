@@ -130,6 +130,21 @@ fn dry_run_checks_every_shipped_config_and_writes_nothing() {
     assert!(!out.status.success() && err.contains("32"), "{err}");
 }
 
+#[test]
+fn an_unreadable_shard_is_skipped_and_named_in_the_summary() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
+    let generate = ["generate", "--config", "configs/smoke.toml", "--objects", "2", "--out"];
+    ok(bin().args(generate).arg(&data).output().unwrap());
+    // A second shard cut short, without its index: the index is rebuilt from the tar, which fails.
+    let tar = std::fs::read(data.join("shard-000000.tar")).unwrap();
+    std::fs::write(data.join("shard-000001.tar"), &tar[..tar.len() / 2]).unwrap();
+    let text = ok(train(&data, &run, &["--steps", "2"]));
+    assert!(text.contains("done: steps 0..2"), "{text}");
+    assert!(text.contains("skipped unreadable shard") && text.contains("shard-000001.tar"), "{text}");
+    assert!(!text.contains("shard-000000.tar"), "the readable shard is not listed: {text}");
+}
+
 #[cfg(not(feature = "mpi"))]
 #[test]
 fn a_build_without_mpi_refuses_to_be_one_of_several_processes() {

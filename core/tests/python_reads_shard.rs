@@ -7,7 +7,7 @@ use std::process::Command;
 
 use glam::{Quat, Vec3};
 use image::{GrayImage, ImageBuffer, Luma, RgbImage};
-use latentfusion_core::shard::{ShardWriter, encode_view};
+use latentfusion_core::shard::{ObjectJson, ShardWriter, encode_view};
 use latentfusion_core::{Camera, Intrinsics, Rigid, View, Viewport};
 
 fn checker() -> PathBuf {
@@ -64,7 +64,7 @@ fn python_reads_a_rust_shard() {
                 encode_view(&view, Some(&full)).expect("encode")
             })
             .collect();
-        writer.add_object(key, &serde_json::json!({"source": key}), &views).expect("add");
+        writer.add_object(key, &ObjectJson { source: key.into(), ..ObjectJson::new(key, 1.0) }, &views).expect("add");
     }
     let summary = writer.finish().expect("finish");
     let line = run_checker(&summary.tar);

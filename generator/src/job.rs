@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use latentfusion_core::fsutil::write_atomic;
-use latentfusion_core::shard::{self, EncodedView, ShardError, ShardWriter, encode_view};
+use latentfusion_core::shard::{self, EncodedView, ObjectJson, ShardError, ShardWriter, ViewRecord, encode_view};
 use latentfusion_core::{View, seed};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -148,8 +148,6 @@ impl Job {
         let bar = self.progress_bar(total_views as u64);
         for &s in &pending {
             self.write_shard(s, &bar, &mut summary)?;
-            summary.shards_written += 1;
-            tracing::info!(shard = s, objects = summary.objects, views = summary.views, "shard complete");
         }
         bar.finish_and_clear();
         summary.failures.extend(self.textures.failures().into_iter().map(|(path, reason)| Failure {
@@ -183,10 +181,17 @@ impl Job {
             "shard_seed": shard_seed,
             "config": self.cfg,
         });
-        let mut writer = ShardWriter::create(&self.out, s, meta)?.with_fingerprint(self.fingerprint.clone());
+        // Opened at the first object kept: a shard whose every object failed is not written, so that
+        // a rerun tries it again instead of finding an empty shard complete.
+        let mut writer = None;
         for g in self.shard_objects(s) {
             match self.render_object(shard_seed, g, bar, &mut summary.rays) {
                 Ok((key, object_json, views)) => {
+                    if writer.is_none() {
+                        let created = ShardWriter::create(&self.out, s, meta.clone())?;
+                        writer = Some(created.with_fingerprint(self.fingerprint.clone()));
+                    }
+                    let writer = writer.as_mut().expect("opened above");
                     writer.add_object(&key, &object_json, &views)?;
                     summary.objects += 1;
                     summary.views += views.len();
@@ -198,7 +203,14 @@ impl Job {
                 }
             }
         }
-        writer.finish()?;
+        match writer {
+            Some(writer) => {
+                writer.finish()?;
+                summary.shards_written += 1;
+                tracing::info!(shard = s, objects = summary.objects, views = summary.views, "shard complete");
+            }
+            None => tracing::warn!(shard = s, "every object of the shard failed: not written"),
+        }
         Ok(())
     }
 
@@ -209,7 +221,7 @@ impl Job {
         g: usize,
         bar: &ProgressBar,
         rays: &mut u64,
-    ) -> Result<(String, serde_json::Value, Vec<EncodedView>), Failure> {
+    ) -> Result<(String, ObjectJson, Vec<EncodedView>), Failure> {
         let mut rng = seed::rng(shard_seed, &[g as u64, 0]);
         let (key, source, mesh) = self.object_mesh(g, &mut rng)?;
         let fail = |reason: String| Failure { object: Some(g), source: source.clone(), reason };
@@ -217,7 +229,7 @@ impl Job {
         let diameter = uniform(&mut rng, self.cfg.diameter);
         let normalization = mesh.normalize(diameter);
         let materials = sample_materials(&self.cfg, mesh.materials.len(), &self.textures, &mut rng);
-        let material_info: Vec<_> = materials.iter().map(|m| m.info()).collect();
+        let material_records = materials.iter().map(|m| m.info()).collect();
         let triangles = mesh.triangles.len();
         let object = Object::new(mesh, materials);
         let settings = RenderSettings { spp: self.cfg.spp, bounces: self.cfg.bounces, shadows: self.cfg.shadows };
@@ -237,7 +249,7 @@ impl Job {
             );
             *rays += n;
             views.push(view);
-            view_lights.push(json!({ "lights": lights }));
+            view_lights.push(ViewRecord { lights });
             bar.inc(1);
         }
         check_masks(&views).map_err(fail)?;
@@ -246,16 +258,16 @@ impl Job {
         let encoded: Result<Vec<EncodedView>, ShardError> =
             views.par_iter().map(|v| encode_view(v, full_frame)).collect();
         let encoded = encoded.map_err(|e| fail(e.to_string()))?;
-        let object_json = json!({
-            "key": key,
-            "index": g,
-            "source": source,
-            "triangles": triangles,
-            "diameter": diameter,
-            "normalization": normalization,
-            "materials": material_info,
-            "views": view_lights,
-        });
+        let object_json = ObjectJson {
+            key: key.clone(),
+            index: g as u64,
+            source: source.clone(),
+            triangles: triangles as u64,
+            diameter,
+            normalization,
+            materials: material_records,
+            views: view_lights,
+        };
         Ok((key, object_json, encoded))
     }
 

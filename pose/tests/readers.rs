@@ -6,7 +6,7 @@ use std::path::Path;
 
 use glam::{DMat3, DMat4, DVec3, Mat3, Quat, Vec2, Vec3};
 use image::{GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
-use latentfusion_core::shard::{ShardWriter, encode_view};
+use latentfusion_core::shard::{ObjectJson, ShardWriter, encode_view};
 use latentfusion_core::view::View;
 use latentfusion_core::{Camera, Intrinsics, Rigid, Viewport};
 use latentfusion_pose::metrics::ContinuousSymmetry;
@@ -416,8 +416,8 @@ fn write_shards(dir: &Path) -> (Vec<View>, Vec<View>) {
     let mut writer = ShardWriter::create(dir, 0, json!({})).unwrap();
     let encode =
         |views: &[View], k: Option<&Intrinsics>| views.iter().map(|v| encode_view(v, k).unwrap()).collect::<Vec<_>>();
-    writer.add_object("full", &json!({}), &encode(&full, None)).unwrap();
-    writer.add_object("crop", &json!({}), &encode(&crop, Some(&FULL))).unwrap();
+    writer.add_object("full", &ObjectJson::new("full", 1.0), &encode(&full, None)).unwrap();
+    writer.add_object("crop", &ObjectJson::new("crop", 1.0), &encode(&crop, Some(&FULL))).unwrap();
     writer.finish().unwrap();
     (full, crop)
 }

@@ -1,5 +1,6 @@
 //! `latentfusion estimate`: the pose of a registered object in one RGB-D image with its mask;
-//! writes POSE.json (R row-major, t in the depth's units, score, time) and an overlay PNG next to it.
+//! writes POSE.json ([`PoseJson`]: R as camera.json's nested row-major 3x3, t in the depth's units,
+//! score, loss, time) and an overlay PNG next to it.
 
 use std::path::PathBuf;
 
@@ -13,10 +14,9 @@ use latentfusion_pose::evaluate::{save_png, to_query, unscaled};
 use latentfusion_pose::latent::{LatentObject, NetworkRenderer};
 use latentfusion_pose::overlay::draw_outline;
 use latentfusion_pose::query::{QueryFiles, load_query};
-use latentfusion_trainer::eval::load_model;
-use serde_json::json;
+use serde::Serialize;
 
-use super::model::resolve_checkpoint;
+use super::model::ModelArgs;
 
 /// The images are full frames of the same camera.
 #[derive(Args, Debug)]
@@ -42,9 +42,24 @@ pub struct EstimateArgs {
     /// Search settings: a file with a [pose] section (e.g. configs/pose/quick.toml).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// The network (default: $LATENTFUSION_MODEL, else models/default.safetensors).
-    #[arg(long)]
-    checkpoint: Option<PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+/// POSE.json: the estimated object-to-camera pose, in camera.json's layout (docs/cli.md).
+#[derive(Serialize)]
+struct PoseJson {
+    /// Row-major 3x3 rotation, object to camera.
+    #[serde(rename = "R")]
+    r: [[f32; 3]; 3],
+    /// Translation in the depth's units.
+    t: [f32; 3],
+    /// Confidence exp(-loss) in (0, 1].
+    score: f64,
+    /// The search's loss (lower is better).
+    loss: f32,
+    /// Seconds of the whole estimate.
+    time: f64,
 }
 
 /// Runs the estimate and writes POSE.json and its overlay.
@@ -60,16 +75,20 @@ pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
     let files = QueryFiles { color: args.color, depth: args.depth, mask: args.mask, camera: args.camera };
     let view = load_query(&files)?;
     let device = Device::flex();
-    let checkpoint = resolve_checkpoint(args.checkpoint.clone())?;
-    let loaded = load_model(&checkpoint, None, &device).with_context(|| format!("loading {}", checkpoint.display()))?;
+    let loaded = args.model.load(&device)?;
     let renderer = NetworkRenderer::new(loaded.model, &loaded.config, &object, &device)
-        .with_context(|| format!("{} does not fit {}", args.object.display(), checkpoint.display()))?;
+        .with_context(|| format!("{} does not fit {}", args.object.display(), loaded.weights.display()))?;
     let query = to_query(&view, object.object_scale);
     let found = estimate(&renderer, &query, &config).context("searching the pose")?;
     let pose = unscaled(&found.pose, object.object_scale);
-    let rows = pose.rotation_rows();
     let t = pose.translation;
-    let out = json!({"R": rows.as_flattened(), "t": [t.x, t.y, t.z], "score": found.score(), "loss": found.loss, "time": found.seconds});
+    let out = PoseJson {
+        r: pose.rotation_rows(),
+        t: t.to_array(),
+        score: found.score(),
+        loss: found.loss,
+        time: found.seconds,
+    };
     latentfusion_core::fsutil::write_atomic(&args.out, serde_json::to_string_pretty(&out)?.as_bytes())
         .with_context(|| format!("writing {}", args.out.display()))?;
     save_png(&overlay, &draw_outline(&view.color, &query.intrinsics, &renderer, &found.pose))?;

@@ -8,17 +8,13 @@ use anyhow::Context;
 use clap::Args;
 use latentfusion_trainer::eval::{EvalOptions, eval_recon};
 
-use super::model::resolve_checkpoint;
+use super::model::ModelArgs;
 
 /// Evaluates every object of `--data`: pass held-out shards (e.g. `generate` with another --seed).
 #[derive(Args, Debug)]
 pub struct EvalReconArgs {
-    /// A run directory (its latest checkpoint, else its model.safetensors; config.json), a
-    /// .safetensors export (config.json or <stem>.toml next to it) or a .bpk checkpoint record
-    /// (RUN/checkpoint/model-N.bpk with RUN/config.json). Default: $LATENTFUSION_MODEL, else
-    /// models/default.safetensors.
-    #[arg(long)]
-    checkpoint: Option<PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
     /// Folder of shard-NNNNNN.tar files (every object of its readable shards is evaluated; unreadable
     /// shards are skipped and listed), or one shard-NNNNNN.tar, which must be readable.
     #[arg(long)]
@@ -43,7 +39,7 @@ pub fn run(args: EvalReconArgs) -> anyhow::Result<()> {
         super::scale::check(toml)?;
     }
     let options = EvalOptions {
-        checkpoint: resolve_checkpoint(args.checkpoint)?,
+        checkpoint: args.model.path()?,
         config: args.config,
         data: args.data,
         out: args.out,

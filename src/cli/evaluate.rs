@@ -11,9 +11,8 @@ use latentfusion_core::fsutil::create_dir_all;
 use latentfusion_pose::config::PoseConfig;
 use latentfusion_pose::evaluate::{EvaluateOptions, evaluate, objects_table};
 use latentfusion_pose::readers::{BopDataset, MopedDataset, PoseDataset, ShardDataset};
-use latentfusion_trainer::eval::load_model;
 
-use super::model::resolve_checkpoint;
+use super::model::ModelArgs;
 
 /// Dataset layouts.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -53,9 +52,8 @@ pub struct EvaluateArgs {
     /// Pose overlays written per object.
     #[arg(long, default_value_t = 2)]
     overlays: usize,
-    /// The network (default: $LATENTFUSION_MODEL, else models/default.safetensors).
-    #[arg(long)]
-    checkpoint: Option<PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
 }
 
 /// Runs the evaluation and prints the table.
@@ -71,8 +69,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
         Format::Shards => Box::new(ShardDataset::open(&args.dataset)?),
     };
     let device = Device::flex();
-    let checkpoint = resolve_checkpoint(args.checkpoint)?;
-    let loaded = load_model(&checkpoint, None, &device).with_context(|| format!("loading {}", checkpoint.display()))?;
+    let loaded = args.model.load(&device)?;
     let options = EvaluateOptions {
         config,
         unit_scale: matches!(args.format, Format::Shards),

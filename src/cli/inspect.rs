@@ -42,15 +42,8 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     }
     println!("{:<36} {:>5} {:>9} {:>9}  source", "key", "views", "diameter", "triangles");
     for o in objects {
-        let meta = reader.read_object_json(&o.key)?;
-        println!(
-            "{:<36} {:>5} {:>9.3} {:>9}  {}",
-            o.key,
-            o.views,
-            meta["diameter"].as_f64().unwrap_or(f64::NAN),
-            meta["triangles"].as_u64().unwrap_or(0),
-            meta["source"].as_str().unwrap_or("?")
-        );
+        let meta = reader.read_object(&o.key)?;
+        println!("{:<36} {:>5} {:>9.3} {:>9}  {}", o.key, o.views, meta.diameter, meta.triangles, meta.source);
     }
     if let Some(out) = &args.out {
         let mut rows = Vec::new();

@@ -4,14 +4,43 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
+use burn::tensor::Device;
+use clap::Args;
+use latentfusion_trainer::eval::{LoadedModel, load_model};
+
 /// Environment variable naming a checkpoint to use when `--checkpoint` is not given.
 pub const MODEL_VARIABLE: &str = "LATENTFUSION_MODEL";
 
 /// The default model's path relative to a checkout.
 pub const DEFAULT_MODEL: &str = "models/default.safetensors";
 
+/// The `--checkpoint` flag of every command that loads the network.
+#[derive(Args, Debug)]
+pub struct ModelArgs {
+    /// The network: a run directory (its latest checkpoint, else its model.safetensors; config.json),
+    /// a .safetensors export (config.json or <stem>.toml next to it) or a .bpk checkpoint record
+    /// (RUN/checkpoint/model-N.bpk with RUN/config.json). Default: $LATENTFUSION_MODEL, else
+    /// models/default.safetensors.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+}
+
+impl ModelArgs {
+    /// The checkpoint these flags name.
+    pub fn path(&self) -> anyhow::Result<PathBuf> {
+        resolve_checkpoint(self.checkpoint.clone())
+    }
+
+    /// The network these flags name, loaded onto `device` with its own config.
+    pub fn load(&self, device: &Device) -> anyhow::Result<LoadedModel> {
+        let checkpoint = self.path()?;
+        load_model(&checkpoint, None, device).with_context(|| format!("loading {}", checkpoint.display()))
+    }
+}
+
 /// The checkpoint to load.
-pub fn resolve_checkpoint(given: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+fn resolve_checkpoint(given: Option<PathBuf>) -> anyhow::Result<PathBuf> {
     if let Some(path) = given {
         return Ok(path);
     }

@@ -9,9 +9,8 @@ use clap::Args;
 use latentfusion_core::fsutil::prepare_file;
 use latentfusion_pose::latent::LatentObject;
 use latentfusion_pose::readers::{PoseDataset, Role, ShardDataset};
-use latentfusion_trainer::eval::load_model;
 
-use super::model::resolve_checkpoint;
+use super::model::ModelArgs;
 
 /// Reference views come from shards (full-frame or crop-mode) in object units.
 #[derive(Args, Debug)]
@@ -28,17 +27,15 @@ pub struct RegisterArgs {
     /// Reference views, farthest-point sampled from view 0.
     #[arg(long, default_value_t = 8)]
     ref_views: usize,
-    /// The network (default: $LATENTFUSION_MODEL, else models/default.safetensors).
-    #[arg(long)]
-    checkpoint: Option<PathBuf>,
+    #[command(flatten)]
+    model: ModelArgs,
 }
 
 /// Builds and saves the latent object.
 pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
     prepare_file(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
     let device = Device::flex();
-    let checkpoint = resolve_checkpoint(args.checkpoint)?;
-    let loaded = load_model(&checkpoint, None, &device).with_context(|| format!("loading {}", checkpoint.display()))?;
+    let loaded = args.model.load(&device)?;
     let dir = if args.views.is_file() { args.views.parent().unwrap_or(Path::new(".")) } else { &args.views };
     let dataset = ShardDataset::open(dir)?;
     let obj_id = dataset

@@ -81,6 +81,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
         options.config.train.steps,
         options.out.display()
     );
+    for shard in &summary.skipped {
+        println!("skipped unreadable shard {}: {}", shard.path.display(), shard.reason);
+    }
     Ok(code)
 }
 

@@ -6,6 +6,7 @@ mod codec;
 mod error;
 mod folder;
 mod index;
+mod object;
 mod reader;
 mod writer;
 
@@ -15,6 +16,7 @@ pub use codec::{EncodedView, MIN_DEPTH_SCALE, depth_scale_for, encode_view};
 pub use error::ShardError;
 pub use folder::{ShardFolder, SkippedShard};
 pub use index::{FORMAT, ObjectEntry, ShardIndex, VERSION, ViewPart, object_member, validate_key, view_member};
+pub use object::{Light, MaterialKind, MaterialRecord, Normalization, ObjectJson, ViewRecord};
 pub use reader::ShardReader;
 pub use writer::{ShardSummary, ShardWriter};
 

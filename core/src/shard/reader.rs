@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use super::codec::{decode_view, parse_camera};
 use super::error::ShardError;
 use super::index::{BLOCK, ObjectEntry, ShardIndex, ViewPart, object_member, view_member};
+use super::object::ObjectJson;
 use crate::camera::CameraJson;
 use crate::view::View;
 
@@ -96,15 +97,19 @@ impl ShardReader {
         Ok(())
     }
 
-    /// The caller's object JSON.
-    pub fn read_object_json(&self, key: &str) -> Result<serde_json::Value, ShardError> {
+    /// The object's `object.json`, checked ([`ObjectJson::check`]; the error names the field).
+    pub fn read_object(&self, key: &str) -> Result<ObjectJson, ShardError> {
         let name = object_member(key);
         let bytes = self.read_member(&name)?;
-        serde_json::from_slice(&bytes).map_err(|source| ShardError::Json {
+        let object: ObjectJson = serde_json::from_slice(&bytes).map_err(|source| ShardError::Json {
             path: self.tar.display().to_string(),
-            member: name,
+            member: name.clone(),
             source,
-        })
+        })?;
+        object
+            .check()
+            .map_err(|(field, reason)| ShardError::invalid(&self.tar, &name, format!("{field}: {reason}")))?;
+        Ok(object)
     }
 
     /// The camera JSON of one view (with `depth_scale`, and `viewport`/`full_frame` in crop mode).

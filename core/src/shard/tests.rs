@@ -47,7 +47,8 @@ fn write_fixture(dir: &Path, index: usize) -> ShardSummary {
     let mut writer = ShardWriter::create(dir, index, json!({"seed": 7, "generator": "test"})).unwrap();
     for (key, views, full) in fixture() {
         let encoded: Vec<_> = views.iter().map(|v| encode_view(v, full.as_ref()).unwrap()).collect();
-        writer.add_object(&key, &json!({"source": format!("{key}.obj"), "diameter": 0.2}), &encoded).unwrap();
+        let object = ObjectJson { source: format!("{key}.obj"), ..ObjectJson::new(&key, 0.2) };
+        writer.add_object(&key, &object, &encoded).unwrap();
     }
     writer.finish().unwrap()
 }
@@ -83,7 +84,8 @@ fn views_round_trip_through_a_shard() {
     let reader = ShardReader::open(&summary.tar).unwrap();
     assert_eq!(reader.objects().iter().map(|o| (o.key.as_str(), o.views)).collect::<Vec<_>>(), [("a", 2), ("b", 1)]);
     assert_eq!(reader.index().meta["seed"], 7);
-    assert_eq!(reader.read_object_json("b").unwrap()["source"], "b.obj");
+    let b = reader.read_object("b").unwrap();
+    assert_eq!((b.key.as_str(), b.source.as_str(), b.diameter), ("b", "b.obj", 0.2));
     assert!(reader.read_camera("a", 1).unwrap().depth_scale.unwrap() > MIN_DEPTH_SCALE);
     assert_views_round_trip(&reader);
     // The index path opens the same shard.
@@ -197,11 +199,15 @@ fn keys_with_dots_and_repeated_keys_are_rejected() {
     let (_, views, _) = fixture().remove(0);
     let encoded = [encode_view(&views[0], None).unwrap()];
     let mut writer = ShardWriter::create(dir.path(), 0, json!({})).unwrap();
-    let err = writer.add_object("obj.v2", &json!({}), &encoded).unwrap_err();
+    let err = writer.add_object("obj.v2", &ObjectJson::new("obj.v2", 1.0), &encoded).unwrap_err();
     assert!(matches!(err, ShardError::Key { .. }), "{err}");
-    writer.add_object("obj", &json!({}), &encoded).unwrap();
-    assert!(matches!(writer.add_object("obj", &json!({}), &encoded), Err(ShardError::Key { .. })));
-    assert!(writer.add_object("other", &json!([1, 2]), &encoded).is_err(), "object JSON must be an object");
+    writer.add_object("obj", &ObjectJson::new("obj", 1.0), &encoded).unwrap();
+    let again = writer.add_object("obj", &ObjectJson::new("obj", 1.0), &encoded);
+    assert!(matches!(again, Err(ShardError::Key { .. })));
+    let err = writer.add_object("other", &ObjectJson::new("obj", 1.0), &encoded).unwrap_err().to_string();
+    assert!(err.contains("key") && err.contains("\"other\""), "the record's key must be the object's: {err}");
+    let err = writer.add_object("other", &ObjectJson::new("other", f32::NAN), &encoded).unwrap_err().to_string();
+    assert!(err.contains("other.object.json") && err.contains("diameter"), "{err}");
 }
 
 #[test]
@@ -210,7 +216,7 @@ fn an_unfinished_writer_leaves_only_a_tmp_file() {
     let (_, views, _) = fixture().remove(0);
     let encoded = [encode_view(&views[0], None).unwrap()];
     let mut writer = ShardWriter::create(dir.path(), 4, json!({})).unwrap();
-    writer.add_object("obj", &json!({}), &encoded).unwrap();
+    writer.add_object("obj", &ObjectJson::new("obj", 1.0), &encoded).unwrap();
     drop(writer);
     let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names, ["shard-000004.tar.tmp"]);

@@ -11,6 +11,7 @@ use super::error::ShardError;
 use super::index::{
     BLOCK, FORMAT, ObjectEntry, ShardIndex, VERSION, ViewPart, object_member, validate_key, view_member,
 };
+use super::object::ObjectJson;
 use super::{index_name, shard_name};
 use crate::fsutil::{create_dir_all, rename_durably, tmp_path, write_atomic};
 
@@ -68,21 +69,20 @@ impl ShardWriter {
     }
 
     /// Appends one object: `<key>.object.json`, then the four members of each view in order.
-    /// The key must pass [`super::validate_key`] and be new to this shard; `object` must be a JSON object.
-    pub fn add_object(
-        &mut self,
-        key: &str,
-        object: &serde_json::Value,
-        views: &[EncodedView],
-    ) -> Result<(), ShardError> {
+    /// The key must pass [`super::validate_key`], be new to this shard and be `object`'s key; `object`
+    /// must pass [`ObjectJson::check`].
+    pub fn add_object(&mut self, key: &str, object: &ObjectJson, views: &[EncodedView]) -> Result<(), ShardError> {
         validate_key(key, views.len())?;
         if self.keys.contains(key) {
             return Err(ShardError::Key { key: key.into(), reason: "already in this shard".into() });
         }
         let object_name = object_member(key);
-        if !object.is_object() {
-            return Err(ShardError::invalid(&self.tmp, &object_name, "must be a JSON object"));
+        if object.key != key {
+            return Err(ShardError::invalid(&self.tmp, &object_name, format!("key: {:?} is not {key:?}", object.key)));
         }
+        object
+            .check()
+            .map_err(|(field, reason)| ShardError::invalid(&self.tmp, &object_name, format!("{field}: {reason}")))?;
         let object_bytes = serde_json::to_vec(object).map_err(|source| ShardError::Json {
             path: self.tmp.display().to_string(),
             member: object_name.clone(),

@@ -128,14 +128,8 @@ impl Aabb {
     }
 }
 
-/// What normalisation did to a mesh: x_normalised = scale · (x_source − offset).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct Normalization {
-    /// Source-space point moved to the origin (the bounding-box centre).
-    pub offset: [f32; 3],
-    /// Uniform scale applied after recentring.
-    pub scale: f32,
-}
+/// What normalisation did to a mesh (the record its shard keeps).
+pub use latentfusion_core::shard::Normalization;
 
 impl TriMesh {
     /// Bounding box of the vertices used by triangles (all vertices).

@@ -3,25 +3,9 @@
 
 use glam::Vec3;
 use latentfusion_core::Rigid;
-use serde::Serialize;
 
-/// A light of one view, positioned in the camera frame (OpenCV axes).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum Light {
-    /// Isotropic point light: irradiance at distance d is `intensity / d²` (pyrender's point light).
-    Point {
-        /// Position in the camera frame.
-        position: [f32; 3],
-        /// Colour times intensity, linear RGB.
-        intensity: [f32; 3],
-    },
-    /// Constant ambient term: adds `radiance · albedo` at every visible surface point.
-    Ambient {
-        /// Ambient radiance, linear RGB.
-        radiance: [f32; 3],
-    },
-}
+/// A light of one view, positioned in the camera frame (the type its shard records).
+pub use latentfusion_core::shard::Light;
 
 /// A point light in object space, ready for shading.
 #[derive(Clone, Copy, Debug)]

@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use glam::{Vec2, Vec3};
-use serde::Serialize;
+use latentfusion_core::shard::{MaterialKind, MaterialRecord};
 
 use crate::bsdf::Bsdf;
 use crate::mesh::SourceMaterial;
@@ -37,25 +37,6 @@ pub struct Material {
     /// Beckmann RMS slope α.
     pub alpha: f32,
     /// Metalness in [0, 1].
-    pub metalness: f32,
-}
-
-/// Description of a material as stored in a shard's object.json.
-#[derive(Clone, Debug, Serialize)]
-pub struct MaterialInfo {
-    /// "uniform" or "texture".
-    pub kind: &'static str,
-    /// Linear RGB colour (uniform) or tint (texture).
-    pub color: [f32; 3],
-    /// Texture source, if textured.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub texture: Option<String>,
-    /// UV / triplanar scale, if textured.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub uv_scale: Option<f32>,
-    /// Beckmann α.
-    pub alpha: f32,
-    /// Metalness.
     pub metalness: f32,
 }
 
@@ -112,14 +93,14 @@ impl Material {
         Bsdf::metal_rough(albedo, self.metalness, self.alpha)
     }
 
-    /// Metadata form.
-    pub fn info(&self) -> MaterialInfo {
+    /// The record of this material in a shard's object.json.
+    pub fn info(&self) -> MaterialRecord {
         let (kind, color, texture, uv_scale) = match &self.base {
-            BaseColor::Uniform(c) => ("uniform", c.to_array(), None, None),
+            BaseColor::Uniform(c) => (MaterialKind::Uniform, c.to_array(), None, None),
             BaseColor::Texture { tint, uv_scale, source, .. } => {
-                ("texture", tint.to_array(), Some(source.clone()), Some(*uv_scale))
+                (MaterialKind::Texture, tint.to_array(), Some(source.clone()), Some(*uv_scale))
             }
         };
-        MaterialInfo { kind, color, texture, uv_scale, alpha: self.alpha, metalness: self.metalness }
+        MaterialRecord { kind, color, texture, uv_scale, alpha: self.alpha, metalness: self.metalness }
     }
 }

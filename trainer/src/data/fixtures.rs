@@ -5,7 +5,7 @@ use std::path::Path;
 
 use glam::{Quat, Vec2, Vec3};
 use image::{GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
-use latentfusion_core::shard::{ShardWriter, encode_view};
+use latentfusion_core::shard::{ObjectJson, ShardWriter, encode_view};
 use latentfusion_core::view::View;
 use latentfusion_core::{Camera, Intrinsics, Rigid, Viewport};
 use serde_json::json;
@@ -62,7 +62,7 @@ pub fn write_shard(dir: &Path, index: usize, objects: &[(String, Vec<View>, Opti
     let mut writer = ShardWriter::create(dir, index, json!({"test": true})).unwrap();
     for (key, views, full) in objects {
         let encoded: Vec<_> = views.iter().map(|v| encode_view(v, full.as_ref()).unwrap()).collect();
-        writer.add_object(key, &json!({"key": key}), &encoded).unwrap();
+        writer.add_object(key, &ObjectJson::new(key, 1.0), &encoded).unwrap();
     }
     writer.finish().unwrap();
 }

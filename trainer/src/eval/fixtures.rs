@@ -6,7 +6,7 @@ use std::path::Path;
 use glam::Vec3;
 use image::{GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
 use latentfusion_core::rotation::random_rotation;
-use latentfusion_core::shard::{ShardWriter, encode_view};
+use latentfusion_core::shard::{ObjectJson, ShardWriter, encode_view};
 use latentfusion_core::view::View;
 use latentfusion_core::{Camera, Intrinsics, Rigid, Viewport, seed};
 use rand::Rng;
@@ -49,7 +49,8 @@ pub fn write_spheres(dir: &Path, model: &LatentFusionConfig, objects: usize, vie
                 encode_view(&view, Some(&FULL)).expect("encodes")
             })
             .collect();
-        writer.add_object(&format!("sphere{o}"), &json!({ "diameter": diameter }), &encoded).expect("adds");
+        let key = format!("sphere{o}");
+        writer.add_object(&key, &ObjectJson::new(&key, diameter), &encoded).expect("adds");
     }
     writer.finish().expect("finishes");
 }

@@ -181,11 +181,7 @@ impl ObjectSource {
         let (s, key) = &self.objects[i];
         let reader = &self.readers[*s];
         let shard = reader.tar_path().to_path_buf();
-        let meta = reader.read_object_json(key).map_err(DataError::from)?;
-        let diameter = meta["diameter"].as_f64().filter(|d| d.is_finite() && *d > 0.0).ok_or_else(|| {
-            let reason = "object.json needs a positive number `diameter`".into();
-            EvalError::Object { shard: shard.clone(), key: key.clone(), reason }
-        })? as f32;
+        let diameter = reader.read_object(key).map_err(DataError::from)?.diameter;
         let views = (0..reader.object(key).map_err(DataError::from)?.views)
             .map(|v| Ok(load_cropped_view(reader, key, v, size, camera_dist)?))
             .collect::<Result<Vec<_>, EvalError>>()?;

@@ -7,7 +7,7 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use image::{GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
 use latentfusion_core::rotation::random_rotation;
-use latentfusion_core::shard::{ShardWriter, encode_view};
+use latentfusion_core::shard::{ObjectJson, ShardWriter, encode_view};
 use latentfusion_core::view::View;
 use latentfusion_core::{Camera, Intrinsics, Rigid, Viewport, seed};
 use rand::Rng;
@@ -70,7 +70,8 @@ pub fn write_ellipsoids(dir: &Path, model: &LatentFusionConfig, shards: usize, o
                     encode_view(&render(pose, axes, tint, size, dist), Some(&FULL)).expect("encodes")
                 })
                 .collect();
-            writer.add_object(&format!("e{s}o{o}"), &json!({}), &encoded).expect("adds");
+            let key = format!("e{s}o{o}");
+            writer.add_object(&key, &ObjectJson::new(&key, 2.0 * axes.max_element()), &encoded).expect("adds");
         }
         writer.finish().expect("finishes");
     }

@@ -14,6 +14,7 @@ use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
 use latentfusion_core::fsutil::write_atomic;
+use latentfusion_core::shard::SkippedShard;
 
 use super::TrainError;
 use super::checkpoint::{Checkpoints, TrainState};
@@ -58,6 +59,8 @@ pub struct RunSummary {
     pub interrupted: bool,
     /// The loss of the last step run, if any.
     pub last_loss: Option<f64>,
+    /// The shards of the data folder that could not be read and were left out.
+    pub skipped: Vec<SkippedShard>,
 }
 
 /// Serialises seeded initialisations: Burn's CPU RNG is process-global and parameters are
@@ -94,6 +97,7 @@ pub fn train_in(options: &RunOptions, group: &dyn ProcessGroup) -> Result<RunSum
     let share = share_of(config, group.rank(), group.size())?;
     let lead = group.rank() == 0;
     let dataset = open_dataset(options)?;
+    let skipped = dataset.skipped().to_vec();
     let checkpoints = Checkpoints::new(&options.out, config.keep_last);
     let resumed = check_run_dir(options, &checkpoints)?;
     // Every rank has read the run directory before rank 0 writes to it.
@@ -180,7 +184,7 @@ pub fn train_in(options: &RunOptions, group: &dyn ProcessGroup) -> Result<RunSum
         export_safetensors(&model, &options.out.join("model.safetensors"))?;
     }
     let interrupted = state.step < config.steps;
-    Ok(RunSummary { start_step, step: state.step, interrupted, last_loss })
+    Ok(RunSummary { start_step, step: state.step, interrupted, last_loss, skipped })
 }
 
 /// Rank `rank`'s objects of every global batch of `ranks` processes: an equal share, so that a run
@@ -226,7 +230,7 @@ pub(super) fn training_part(all: ShardDataset, train: &TrainConfig) -> Result<Sh
 fn check_run_dir(options: &RunOptions, checkpoints: &Checkpoints) -> Result<Option<TrainState>, TrainError> {
     let dir = &options.out;
     let run_dir = |reason: String| TrainError::RunDir { path: dir.clone(), reason };
-    std::fs::create_dir_all(dir).map_err(|source| TrainError::Io { path: dir.clone(), source })?;
+    latentfusion_core::fsutil::create_dir_all(dir).map_err(|source| TrainError::Io { path: dir.clone(), source })?;
     let latest = checkpoints.latest()?;
     let config_path = dir.join("config.json");
     match (&latest, options.resume) {
