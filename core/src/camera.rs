@@ -238,8 +238,8 @@ impl Camera {
         if !finite {
             return Err(invalid("K", "K, R and t must be finite"));
         }
-        if k[0][0] <= 0.0 || k[1][1] <= 0.0 || k[0][1] != 0.0 || k[1][0] != 0.0 || k[2] != [0.0, 0.0, 1.0] {
-            return Err(invalid("K", "expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0"));
+        if !is_pinhole(&k) {
+            return Err(invalid("K", PINHOLE));
         }
         let pose = Rigid::from_rows(json.r, json.t);
         let rtr = pose.rotation.transpose() * pose.rotation;
@@ -248,7 +248,16 @@ impl Camera {
         }
         let intrinsics =
             Intrinsics { fx: k[0][0], fy: k[1][1], cx: k[0][2], cy: k[1][2], width: json.width, height: json.height };
-        let viewport = json.viewport.map(|[x0, y0, x1, y1]| Viewport { x0, y0, x1, y1 });
+        let viewport = json.viewport.map(|v| {
+            Viewport::from_array(v)
+                .ok_or_else(|| invalid("viewport", "expected finite [x0, y0, x1, y1], x1 > x0, y1 > y0"))
+        });
+        let viewport = viewport.transpose()?;
+        if let Some(f) = &json.full_frame
+            && (f.width == 0 || f.height == 0 || !f.k.iter().flatten().all(|v| v.is_finite()) || !is_pinhole(&f.k))
+        {
+            return Err(invalid("full_frame", &format!("expected a positive size and finite K {PINHOLE}")));
+        }
         Ok(Camera { intrinsics, camera_from_object: Rigid::from_quat(pose.quat(), pose.translation), viewport })
     }
 
@@ -260,6 +269,14 @@ impl Camera {
             serde_json::from_str(&text).map_err(|source| CameraError::Json { path: name.clone(), source })?;
         Camera::from_json(&json, &name)
     }
+}
+
+/// What [`is_pinhole`] accepts.
+const PINHOLE: &str = "expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0";
+
+/// Whether `k` (finite) is a pinhole matrix with positive focal lengths.
+fn is_pinhole(k: &[[f32; 3]; 3]) -> bool {
+    k[0][0] > 0.0 && k[1][1] > 0.0 && k[0][1] == 0.0 && k[1][0] == 0.0 && k[2] == [0.0, 0.0, 1.0]
 }
 
 #[cfg(test)]
@@ -297,6 +314,22 @@ mod tests {
         bad.r[0][0] = 3.0;
         let err = Camera::from_json(&bad, "cam.json").unwrap_err().to_string();
         assert!(err.contains("cam.json") && err.contains("`R`"), "{err}");
+        // An empty or inverted viewport crops nothing; a full frame needs a size and a pinhole K.
+        let crop = cam.to_json(Some(&Intrinsics::ORIGINAL), Some(1e-4));
+        let frame = |size: &str, fx: &str| {
+            format!(r#""viewport":[1,2,30,40],"full_frame":{{{size},"K":[[{fx},0,1],[0,1,1],[0,0,1]]}}"#)
+        };
+        for (field, edit) in [
+            ("viewport", r#""viewport":[1.0,2.0,1.0,40.0]"#.to_string()),
+            ("viewport", r#""viewport":[10.0,2.0,1.0,40.0]"#.to_string()),
+            ("full_frame", frame(r#""width":640,"height":480"#, "0")),
+            ("full_frame", frame(r#""width":0,"height":480"#, "1")),
+        ] {
+            let mut text = serde_json::to_string(&CameraJson { full_frame: None, ..crop.clone() }).unwrap();
+            text.insert_str(text.len() - 1, &format!(",{edit}"));
+            let err = Camera::from_json(&serde_json::from_str(&text).unwrap(), "cam.json").unwrap_err().to_string();
+            assert!(err.contains(&format!("field `{field}`")), "{edit}: {err}");
+        }
         let unknown = text.replace("\"width\"", "\"widht\"");
         assert!(serde_json::from_str::<CameraJson>(&unknown).unwrap_err().to_string().contains("widht"));
     }

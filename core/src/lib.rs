@@ -11,7 +11,10 @@
 
 pub mod camera;
 pub mod config_file;
+pub mod figure;
 pub mod fsutil;
+#[doc(hidden)]
+pub mod fuzz;
 pub mod hash;
 pub mod rotation;
 pub mod seed;

@@ -41,6 +41,13 @@ pub fn default_camera_dist(size: u32) -> f32 {
 }
 
 impl Viewport {
+    /// `[x0, y0, x1, y1]` as a viewport; `None` unless finite with x1 > x0 and y1 > y0 (an empty,
+    /// inverted or unbounded box crops nothing).
+    pub fn from_array(v: [f32; 4]) -> Option<Viewport> {
+        let [x0, y0, x1, y1] = v;
+        (v.iter().all(|c| c.is_finite()) && x1 > x0 && y1 > y0).then_some(Viewport { x0, y0, x1, y1 })
+    }
+
     /// Width in pixels.
     pub fn width(&self) -> f32 {
         self.x1 - self.x0

@@ -76,6 +76,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
         queries: args.queries,
         objects: args.objects,
         overlays: args.overlays,
+        dataset_name: args.dataset.display().to_string(),
     };
     let bar = if super::show_progress() { ProgressBar::new(0) } else { ProgressBar::hidden() };
     bar.set_style(

@@ -7,6 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use image::{Rgb, RgbImage, imageops};
 use latentfusion_core::View;
+use latentfusion_core::figure::with_header;
 use latentfusion_core::fsutil::write_atomic;
 use latentfusion_core::shard::ShardReader;
 
@@ -62,7 +63,8 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
 }
 
 /// One row per object: for each view, colour, depth (turbo colour map) and mask side by side, each
-/// cropped to a square around the object so small objects in full frames stay visible.
+/// cropped to a square around the object so small objects in full frames stay visible; a header row
+/// names the columns.
 fn contact_sheet(rows: &[Vec<View>], cell_h: u32) -> RgbImage {
     let cell_w = cell_h;
     let cols = rows.iter().map(Vec::len).max().unwrap_or(0) as u32 * 3;
@@ -84,7 +86,9 @@ fn contact_sheet(rows: &[Vec<View>], cell_h: u32) -> RgbImage {
             }
         }
     }
-    sheet
+    let names: Vec<String> =
+        (0..cols / 3).flat_map(|v| ["colour", "depth", "mask"].map(|k| format!("view {v}\n{k}"))).collect();
+    with_header(&sheet, &names.iter().map(String::as_str).collect::<Vec<_>>(), cell_w, gap)
 }
 
 /// The square [x, y, side] around the mask's bounding box with a 15% margin, inside the image.
@@ -124,4 +128,44 @@ fn turbo(t: f32) -> Rgb<u8> {
     let g = poly([0.0914, 2.1942, 4.8430, -14.1850, 4.2773, 2.8296]);
     let b = poly([0.1067, 12.6419, -60.5821, 110.3628, -89.9031, 27.3482]);
     Rgb([r, g, b].map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+}
+
+#[cfg(test)]
+mod tests {
+    use image::{GrayImage, ImageBuffer, Luma};
+    use latentfusion_core::figure::dark_pixels;
+    use latentfusion_core::{Camera, Intrinsics, Rigid};
+
+    use super::*;
+
+    /// A 40×40 view of a red square (depth 2) on black.
+    fn view() -> View {
+        let inside = |x: u32, y: u32| (10..30).contains(&x) && (10..30).contains(&y);
+        let k = Intrinsics { fx: 40.0, fy: 40.0, cx: 20.0, cy: 20.0, width: 40, height: 40 };
+        View {
+            color: RgbImage::from_fn(40, 40, |x, y| if inside(x, y) { Rgb([200, 0, 0]) } else { Rgb([0, 0, 0]) }),
+            depth: ImageBuffer::from_fn(40, 40, |x, y| Luma([if inside(x, y) { 2.0 } else { 0.0 }])),
+            mask: GrayImage::from_fn(40, 40, |x, y| Luma([if inside(x, y) { 255 } else { 0 }])),
+            camera: Camera::new(k, Rigid::IDENTITY),
+        }
+    }
+
+    #[test]
+    fn the_sheet_names_each_column_above_the_cells() {
+        let (cell, gap) = (100, 2);
+        let sheet = contact_sheet(&[vec![view(), view()], vec![view()]], cell);
+        assert_eq!(sheet.width(), 6 * (cell + gap));
+        let header = sheet.height() - 2 * (cell + gap);
+        assert!(header >= 20, "a header row of {header} px");
+        // Under the header: the square, cropped and enlarged, fills the cells (colour red, mask white).
+        let centre =
+            |col: u32, row: u32| sheet.get_pixel(col * (cell + gap) + cell / 2, header + row * (cell + gap) + cell / 2);
+        assert_eq!(centre(0, 0), &Rgb([200, 0, 0]));
+        assert_eq!(centre(5, 0), &Rgb([255, 255, 255]));
+        assert_eq!(centre(3, 1), &Rgb([32, 32, 32]), "the second object has one view");
+        for col in 0..6 {
+            let dark = dark_pixels(&sheet, col * (cell + gap)..col * (cell + gap) + cell, 0..header);
+            assert!(dark > 30, "column {col} is named");
+        }
+    }
 }

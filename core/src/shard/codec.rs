@@ -47,11 +47,10 @@ pub fn encode_view(view: &View, full_frame: Option<&Intrinsics>) -> Result<Encod
     check_sizes(view)?;
     check_mask(&view.mask)?;
     let depth_scale = depth_scale_for(view.max_depth());
-    let counts = quantise_depth(&view.depth, depth_scale)?;
+    let depth_be = quantise_depth(&view.depth, depth_scale)?;
     let camera = camera_bytes(&view.camera, full_frame, depth_scale)?;
     let (w, h) = view.color.dimensions();
     let color = encode_png(view.color.as_raw(), w, h, ColorType::Rgb, BitDepth::Eight, ViewPart::Color)?;
-    let depth_be: Vec<u8> = counts.iter().flat_map(|c| c.to_be_bytes()).collect();
     let depth = encode_png(&depth_be, w, h, ColorType::Grayscale, BitDepth::Sixteen, ViewPart::Depth)?;
     let mask = encode_png(view.mask.as_raw(), w, h, ColorType::Grayscale, BitDepth::Eight, ViewPart::Mask)?;
     Ok(EncodedView { depth_scale, parts: [camera, color, depth, mask] })
@@ -83,30 +82,33 @@ fn check_sizes(view: &View) -> Result<(), ShardError> {
 }
 
 fn check_mask(mask: &GrayImage) -> Result<(), ShardError> {
-    match mask.enumerate_pixels().find(|(_, _, p)| p.0[0] != 0 && p.0[0] != 255) {
-        Some((x, y, p)) => Err(view_error("mask", format!("pixel ({x}, {y}) is {}, expected 0 or 255", p.0[0]))),
+    match mask.as_raw().iter().position(|&m| m != 0 && m != 255) {
+        Some(i) => {
+            let (x, y) = (i as u32 % mask.width(), i as u32 / mask.width());
+            Err(view_error("mask", format!("pixel ({x}, {y}) is {}, expected 0 or 255", mask.as_raw()[i])))
+        }
         None => Ok(()),
     }
 }
 
-/// `round(z / scale)`; a hit nearer than scale/2 is stored as 1 so that it stays a hit.
-fn quantise_depth(depth: &DepthImage, scale: f32) -> Result<Vec<u16>, ShardError> {
-    let mut counts = Vec::with_capacity(depth.len());
-    for (x, y, p) in depth.enumerate_pixels() {
-        let z = p.0[0];
+/// `round(z / scale)` as big-endian 16-bit samples (the PNG's byte order); a hit nearer than
+/// scale/2 is stored as 1 so that it stays a hit.
+fn quantise_depth(depth: &DepthImage, scale: f32) -> Result<Vec<u8>, ShardError> {
+    let mut counts = vec![0u8; depth.len() * 2];
+    for (i, (&z, count)) in depth.as_raw().iter().zip(counts.chunks_exact_mut(2)).enumerate() {
+        if z == 0.0 {
+            continue;
+        }
+        let (x, y) = (i as u32 % depth.width(), i as u32 / depth.width());
         if !z.is_finite() || z < 0.0 {
             return Err(view_error("depth", format!("pixel ({x}, {y}) is {z}, expected finite and >= 0")));
-        }
-        if z == 0.0 {
-            counts.push(0);
-            continue;
         }
         // Round half up by truncation (v >= 0); `f64::round` is a libm call on baseline x86-64.
         let q = (f64::from(z) / f64::from(scale) + 0.5) as u64;
         if q > u64::from(u16::MAX) {
             return Err(view_error("depth", format!("pixel ({x}, {y}) = {z} overflows 16 bits at scale {scale}")));
         }
-        counts.push((q as u16).max(1));
+        count.copy_from_slice(&(q as u16).max(1).to_be_bytes());
     }
     Ok(counts)
 }
@@ -131,6 +133,9 @@ fn encode_png(
     encoder.set_color(color);
     encoder.set_depth(depth);
     encoder.set_compression(png::Compression::Fast);
+    // One filter per member instead of trying every filter on every row (the render bench's PNG
+    // column): Paeth keeps the depth PNG's size, Up costs the colour and mask PNGs a few percent.
+    encoder.set_filter(if part == ViewPart::Depth { png::Filter::Paeth } else { png::Filter::Up });
     if part == ViewPart::Color {
         encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
     }
@@ -165,6 +170,11 @@ pub(crate) fn decode_view(shard: &Path, names: &[String; 4], bytes: &[Vec<u8>; 4
     let color = png(1, ColorType::Rgb, BitDepth::Eight)?;
     let counts = png(2, ColorType::Grayscale, BitDepth::Sixteen)?;
     let mask = png(3, ColorType::Grayscale, BitDepth::Eight)?;
+    // Masks are 0 or 255 only (docs/shards.md); other values were accepted as partial coverage.
+    if let Some(i) = mask.iter().position(|&m| m != 0 && m != 255) {
+        let reason = format!("pixel ({}, {}) is {}, expected 0 or 255", i as u32 % size.0, i as u32 / size.0, mask[i]);
+        return Err(ShardError::invalid(shard, &names[3], reason));
+    }
     let depth: Vec<f32> = counts.chunks_exact(2).map(|c| f32::from(u16::from_be_bytes([c[0], c[1]])) * scale).collect();
     let (w, h) = size;
     let invalid = |i: usize| ShardError::invalid(shard, &names[i], "pixel buffer has the wrong length");
@@ -197,6 +207,12 @@ fn decode_png(
         return Err(ShardError::invalid(shard, member, reason));
     }
     let len = reader.output_buffer_size().ok_or_else(|| ShardError::invalid(shard, member, "image too large"))?;
+    // Deflate expands at most 1032-fold (RFC 1951: a 258-byte match per 2 bits), so a header that
+    // claims more samples than that is corrupt; unchecked, its size was allocated up front.
+    if len / 1032 > bytes.len() {
+        let reason = format!("a {}x{} image cannot be held in {} bytes", size.0, size.1, bytes.len());
+        return Err(ShardError::invalid(shard, member, reason));
+    }
     let mut buf = vec![0; len];
     let frame = reader.next_frame(&mut buf).map_err(err)?;
     buf.truncate(frame.buffer_size());
@@ -220,6 +236,31 @@ mod tests {
     }
 
     #[test]
+    fn a_png_claiming_more_pixels_than_its_bytes_can_hold_is_an_error_not_an_allocation() {
+        // Its output buffer was allocated from the header: 1000 x 2e9 RGB pixels are 6e12 bytes,
+        // which no machine has (the process aborted); each row fits png's limits.
+        let (w, h) = (1000u32, 2_000_000_000u32);
+        let ihdr = [&w.to_be_bytes()[..], &h.to_be_bytes(), &[8, 2, 0, 0, 0]].concat();
+        let idat = [0x78, 0x01, 0x01, 0x00, 0x00, 0xff, 0xff, 0x00, 0x00, 0x00, 0x01];
+        let png = crate::fuzz::png_of(&[(b"IHDR", &ihdr), (b"IDAT", &idat), (b"IEND", &[])]);
+        let decoded = decode_png(Path::new("s.tar"), "k.000.color.png", &png, (w, h), ColorType::Rgb, BitDepth::Eight);
+        let err = decoded.unwrap_err().to_string();
+        assert!(err.contains("`k.000.color.png`: a 1000x2000000000 image cannot be held in 68 bytes"), "{err}");
+    }
+
+    #[test]
+    fn a_mask_member_with_values_other_than_0_and_255_is_invalid() {
+        let encoded = encode_view(&flat_view(3, 2, 1.0), None).unwrap();
+        let names = ViewPart::ALL.map(|p| super::super::index::view_member("k", 0, p));
+        let mut bytes = encoded.parts.clone();
+        let mut mask = GrayImage::from_pixel(3, 2, Luma([255]));
+        mask.put_pixel(1, 1, Luma([7]));
+        bytes[3] = encode_png(mask.as_raw(), 3, 2, ColorType::Grayscale, BitDepth::Eight, ViewPart::Mask).unwrap();
+        let err = decode_view(Path::new("s.tar"), &names, &bytes).unwrap_err().to_string();
+        assert!(err.contains("member `k.000.mask.png`: pixel (1, 1) is 7, expected 0 or 255"), "{err}");
+    }
+
+    #[test]
     fn depth_scale_keeps_the_far_plane_in_16_bits() {
         assert_eq!(depth_scale_for(0.0), MIN_DEPTH_SCALE);
         assert_eq!(depth_scale_for(3.5), MIN_DEPTH_SCALE);
@@ -227,13 +268,13 @@ mod tests {
         assert!((s - 100.0 / 65535.0).abs() < 1e-9);
         // The farthest pixel quantises to exactly 65535, never above.
         let counts = quantise_depth(&ImageBuffer::from_pixel(1, 1, Luma([100.0])), s).unwrap();
-        assert_eq!(counts, vec![65535]);
+        assert_eq!(counts, 65535u16.to_be_bytes());
     }
 
     #[test]
     fn tiny_hits_stay_hits_and_zero_stays_background() {
         let depth = ImageBuffer::from_raw(3, 1, vec![0.0, 1e-6, 2.6e-4]).unwrap();
-        assert_eq!(quantise_depth(&depth, 1e-4).unwrap(), vec![0, 1, 3]);
+        assert_eq!(quantise_depth(&depth, 1e-4).unwrap(), [0u16, 1, 3].map(u16::to_be_bytes).concat());
     }
 
     #[test]

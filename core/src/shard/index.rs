@@ -102,9 +102,10 @@ impl ObjectEntry {
             if offset < BLOCK || offset % BLOCK != 0 {
                 return Err(ShardError::invalid(shard, name, format!("offset {offset} is not a data block offset")));
             }
-            if offset.saturating_add(size) > tar_bytes {
+            let needed = offset.saturating_add(size);
+            if needed > tar_bytes {
                 let (path, member) = (shard.display().to_string(), name.clone());
-                return Err(ShardError::Truncated { path, member, needed: offset + size, actual: tar_bytes });
+                return Err(ShardError::Truncated { path, member, needed, actual: tar_bytes });
             }
         }
         Ok(())
@@ -190,9 +191,10 @@ impl ShardIndex {
                 return Err(ShardError::invalid(tar_path, &name, "not a regular file"));
             }
             let (offset, size) = (entry.raw_file_position(), entry.size());
-            if offset + size > tar_bytes {
+            let needed = offset.saturating_add(size);
+            if needed > tar_bytes {
                 let path = tar_path.display().to_string();
-                return Err(ShardError::Truncated { path, member: name, needed: offset + size, actual: tar_bytes });
+                return Err(ShardError::Truncated { path, member: name, needed, actual: tar_bytes });
             }
             add_member(&mut objects, tar_path, name, [offset, size])?;
             end = offset + size.div_ceil(BLOCK) * BLOCK;
@@ -279,5 +281,25 @@ mod tests {
         }
         assert!(full.check(Path::new("s.json"), 4096).is_ok());
         assert!(matches!(full.check(Path::new("s.json"), 1000), Err(ShardError::Truncated { .. })));
+    }
+
+    #[test]
+    fn a_member_size_of_u64_max_is_truncated_not_an_overflow() {
+        // offset + size overflowed (a panic in debug builds) in an index; a tar header's is an
+        // error too (the tar crate's own, before the scan's check).
+        let mut members = BTreeMap::new();
+        members.insert(object_member("k"), [512, u64::MAX]);
+        let entry = ObjectEntry { key: "k".into(), views: 0, members };
+        let err = entry.check(Path::new("s.json"), 4096).unwrap_err();
+        assert!(matches!(err, ShardError::Truncated { needed: u64::MAX, .. }), "{err}");
+        let mut header = tar::Header::new_gnu();
+        header.set_path("k.object.json").unwrap();
+        header.set_size(u64::MAX);
+        header.set_cksum();
+        let dir = tempfile::tempdir().unwrap();
+        let tar = dir.path().join("shard-000000.tar");
+        std::fs::write(&tar, [header.as_bytes().as_slice(), &[0; 1536]].concat()).unwrap();
+        let err = ShardIndex::scan(&tar).unwrap_err().to_string();
+        assert!(err.contains("shard-000000.tar"), "{err}");
     }
 }

@@ -27,6 +27,10 @@ pub fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
     let mtl_dirs: RefCell<Vec<PathBuf>> = RefCell::default();
     let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
     let text = String::from_utf8_lossy(&bytes);
+    if let Some(line) = overflowing_face(&text) {
+        let reason = format!("line {line}: face texture or normal index out of range");
+        return Err(MeshError::Malformed { path: path.to_owned(), reason });
+    }
     let mut rest = text.as_bytes();
     let loaded = tobj::load_obj_buf(&mut rest, &options, |mtl| load_mtl(&obj_dir.join(mtl), &mtl_dirs));
     let (models, materials) = loaded.map_err(|e| MeshError::Malformed {
@@ -54,7 +58,9 @@ pub fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
 /// tobj material loader: a missing or malformed MTL warns and yields no materials.
 fn load_mtl(mtl: &Path, dirs: &RefCell<Vec<PathBuf>>) -> tobj::MTLLoadResult {
     let parsed = std::fs::read(mtl).map_err(|e| e.to_string()).and_then(|bytes| {
-        tobj::load_mtl_buf(&mut String::from_utf8_lossy(&bytes).as_bytes()).map_err(|e| e.to_string())
+        let text = String::from_utf8_lossy(&bytes);
+        short_colour(&text).map_or(Ok(()), |n| Err(format!("line {n}: a colour needs 3 values")))?;
+        tobj::load_mtl_buf(&mut text.as_bytes()).map_err(|e| e.to_string())
     });
     match parsed {
         Ok((materials, names)) => {
@@ -67,6 +73,40 @@ fn load_mtl(mtl: &Path, dirs: &RefCell<Vec<PathBuf>>) -> tobj::MTLLoadResult {
             Ok(Default::default())
         }
     }
+}
+
+/// The line of the first face whose texture or normal index tobj multiplies past `usize` (it does
+/// so unchecked: `f 1/-2147483649/1` panicked): a negative index past the `vt`/`vn` lines read so
+/// far, or a positive one past the file's lines.
+fn overflowing_face(text: &str) -> Option<usize> {
+    let lines = text.lines().count();
+    let mut counts = [0usize; 2];
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("vt") => counts[0] += 1,
+            Some("vn") => counts[1] += 1,
+            Some("f") => {
+                let past = |(i, count): (&str, usize)| {
+                    i.parse::<isize>().is_ok_and(|x| x.unsigned_abs() > if x < 0 { count } else { lines })
+                };
+                if words.any(|w| w.split('/').skip(1).zip(counts).any(past)) {
+                    return Some(n + 1);
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// The line of the first `Ka`/`Kd`/`Ks`/`Ke` colour with fewer than 3 values (tobj unwraps 3).
+fn short_colour(text: &str) -> Option<usize> {
+    let short = |l: &str| {
+        let mut words = l.split_whitespace();
+        matches!(words.next(), Some("Ka" | "Kd" | "Ks" | "Ke")) && words.count() < 3
+    };
+    text.lines().position(short).map(|i| i + 1)
 }
 
 /// 1-based line number of the line that ends at byte `consumed` (the last line tobj read).
@@ -345,5 +385,32 @@ mod tests {
         assert_eq!(line_at(b"a\nb\n", 4), 2);
         assert_eq!(line_at(b"a\nb", 3), 2);
         assert_eq!(line_at(b"", 0), 1);
+    }
+
+    #[test]
+    fn face_texture_or_normal_indices_that_tobj_would_overflow_are_malformed() {
+        // tobj multiplies them unchecked: `f 1/-2147483649/1` panicked.
+        let dir = tempfile::tempdir().unwrap();
+        let head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n";
+        for face in ["f 1/-2147483649/1 2/2/1 3/3/1", "f 1/1/9223372036854775807 2/2/1 3/3/1"] {
+            let e = load_mesh(&write(dir.path(), "over.obj", &format!("{head}{face}\n"))).unwrap_err().to_string();
+            assert!(e.contains("over.obj") && e.contains("line 8: face texture or normal index out of range"), "{e}");
+        }
+        let relative = format!("{head}f -3/-3/-1 -2/-2/-1 -1/-1/-1\n");
+        assert_eq!(load_mesh(&write(dir.path(), "rel.obj", &relative)).unwrap().triangles.len(), 1);
+    }
+
+    #[test]
+    fn an_mtl_colour_with_fewer_than_three_values_loads_the_default_material() {
+        // tobj unwrapped three values of `Kd 0.8 0.1` (a panic).
+        let dir = tempfile::tempdir().unwrap();
+        let obj = write(dir.path(), "cube.obj", CUBE);
+        write(dir.path(), "cube.mtl", "newmtl red\nKd 0.8 0.1\n");
+        let (m, warns) = warnings(|| load_mesh(&obj).unwrap());
+        assert!(
+            warns.iter().any(|w| w.contains("cube.mtl") && w.contains("line 2: a colour needs 3 values")),
+            "{warns:?}"
+        );
+        assert_eq!((m.triangles.len(), m.materials.len(), m.materials[0].name.as_str()), (12, 1, "default"));
     }
 }

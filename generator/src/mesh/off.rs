@@ -61,7 +61,7 @@ fn face(line: &str, n: usize, nv: usize) -> Result<Vec<u32>, String> {
     if k < 3 {
         return Err(format!("line {n}: face with {k} vertices (need at least 3)"));
     }
-    let idx: Vec<u32> = numbers(line, n, "face vertex index", k + 1)?;
+    let idx: Vec<u32> = numbers(line, n, "face vertex index", k.saturating_add(1))?;
     check_indices(&idx[1..], nv).map_err(|e| format!("line {n}: face {e}"))?;
     Ok(idx[1..].to_vec())
 }
@@ -147,5 +147,12 @@ mod tests {
         assert!(e.contains("line 1: expected the OFF header"), "{e}");
         let e = load("d.off", "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n").unwrap_err().to_string();
         assert!(e.contains("line 5: face with 2 vertices"), "{e}");
+    }
+
+    #[test]
+    fn a_face_vertex_count_of_usize_max_is_malformed() {
+        // The face's count + 1 overflowed (a panic in debug builds).
+        let e = load("big.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n18446744073709551615 0 1 2\n").unwrap_err();
+        assert!(e.to_string().contains("big.off") && e.to_string().contains("line 6: bad face vertex index"), "{e}");
     }
 }

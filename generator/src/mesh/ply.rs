@@ -5,8 +5,8 @@
 use std::path::Path;
 
 use glam::{Vec2, Vec3};
-use ply_rs_bw::parser::Parser;
-use ply_rs_bw::ply::{DefaultElement, Property};
+use ply_rs_bw::parser::{Parser, Reader};
+use ply_rs_bw::ply::{DefaultElement, Header, Property};
 
 use super::obj::load_texture;
 use super::off::fan;
@@ -18,11 +18,15 @@ const UV_NAMES: [[&str; 2]; 4] = [["s", "t"], ["u", "v"], ["texture_u", "texture
 /// Loads a PLY file. Not validated: [`super::load_mesh`] validates.
 pub fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
     let malformed = |reason: String| MeshError::Malformed { path: path.to_owned(), reason };
-    let file = std::fs::File::open(path).map_err(|source| MeshError::Io { path: path.to_owned(), source })?;
-    let ply = Parser::<DefaultElement>::new()
-        .read_ply(&mut std::io::BufReader::new(file))
-        .map_err(|e| malformed(e.to_string()))?;
-    let vertices = ply.payload.get("vertex").map(Vec::as_slice).unwrap_or_default();
+    let io = |source| MeshError::Io { path: path.to_owned(), source };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let file_bytes = file.metadata().map_err(io)?.len();
+    let parser = Parser::<DefaultElement>::new();
+    let mut reader = Reader::new(std::io::BufReader::new(file));
+    let header = parser.read_header(&mut reader).map_err(|e| malformed(e.to_string()))?;
+    check_counts(&header, file_bytes).map_err(malformed)?;
+    let payload = parser.read_payload(&mut reader, &header).map_err(|e| malformed(e.to_string()))?;
+    let vertices = payload.get("vertex").map(Vec::as_slice).unwrap_or_default();
     let positions = vectors(vertices, ["x", "y", "z"]).map_err(malformed)?;
     let has = |name: &str| vertices.first().is_some_and(|v| v.contains_key(name));
     let normals = if has("nx") { vectors(vertices, ["nx", "ny", "nz"]).map_err(malformed)? } else { Vec::new() };
@@ -30,10 +34,10 @@ pub fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
         Some(&[u, v]) => vectors(vertices, [u, v]).map_err(malformed)?,
         None => Vec::new(),
     };
-    let faces = ply.payload.get("face").map(Vec::as_slice).unwrap_or_default();
+    let faces = payload.get("face").map(Vec::as_slice).unwrap_or_default();
     let triangles = triangles(faces, positions.len()).map_err(malformed)?;
     let dir = path.parent().unwrap_or(Path::new("."));
-    let materials = vec![texture_material(&ply.header.comments, dir)];
+    let materials = vec![texture_material(&header.comments, dir)];
     Ok(TriMesh {
         positions: positions.into_iter().map(Vec3::from_array).collect(),
         normals: normals.into_iter().map(Vec3::from_array).collect(),
@@ -42,6 +46,18 @@ pub fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
         triangles,
         materials,
     })
+}
+
+/// Every element of a PLY file takes at least one byte, but ply-rs-bw reads an element without
+/// properties from no bytes at all, `count` times: a count above the file's size is malformed
+/// (unchecked, a huge count grew memory without bound).
+fn check_counts(header: &Header, file_bytes: u64) -> Result<(), String> {
+    match header.elements.iter().find(|(_, e)| e.count as u64 > file_bytes) {
+        Some((name, e)) => {
+            Err(format!("element {name}: {} elements cannot fit in a file of {file_bytes} bytes", e.count))
+        }
+        None => Ok(()),
+    }
 }
 
 /// The named scalar properties of every vertex as `N`-vectors; errors name the vertex and property.
@@ -194,5 +210,31 @@ mod tests {
         let msg = e.to_string();
         assert!(matches!(e, MeshError::Malformed { .. }), "{msg}");
         assert!(msg.contains("bad.ply") && msg.contains("face 1: vertex index 3 out of range (3 vertices)"), "{msg}");
+    }
+
+    #[test]
+    fn elements_without_properties_cannot_claim_more_elements_than_the_file_has_bytes() {
+        // ply-rs-bw reads such an element from no bytes, `count` times: memory grew without bound.
+        let ply = |count: u64| {
+            let header = format!(
+                "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+                 property float z\nelement face 1\nproperty list uchar int vertex_indices\nelement junk {count}\n\
+                 end_header\n"
+            );
+            let mut bytes = header.into_bytes();
+            bytes.extend([0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0].iter().flat_map(|v| v.to_le_bytes()));
+            bytes.push(3);
+            bytes.extend([0i32, 1, 2].iter().flat_map(|i| i.to_le_bytes()));
+            bytes
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("junk.ply");
+        std::fs::write(&path, ply(2)).unwrap();
+        assert_eq!(load_mesh(&path).unwrap().triangles.len(), 1);
+        for count in [4_000_000, 1 << 40] {
+            std::fs::write(&path, ply(count)).unwrap();
+            let e = load_mesh(&path).unwrap_err().to_string();
+            assert!(e.contains("junk.ply") && e.contains(&format!("element junk: {count} elements cannot fit")), "{e}");
+        }
     }
 }

@@ -18,6 +18,7 @@ use latentfusion_trainer::config::LatentFusionConfig;
 use latentfusion_trainer::eval::{farthest_point_sampling, write_png};
 use latentfusion_trainer::latentfusion::LatentFusion;
 
+use crate::coarse::bank;
 use crate::config::PoseConfig;
 use crate::estimate::{EstimateError, estimate};
 use crate::latent::{LatentError, LatentObject, NetworkRenderer};
@@ -45,6 +46,8 @@ pub struct EvaluateOptions {
     pub objects: Vec<u32>,
     /// Pose overlays written per object (the first queries).
     pub overlays: usize,
+    /// The dataset's name in the title of `curves.png`.
+    pub dataset_name: String,
 }
 
 /// Why an evaluation stopped.
@@ -112,7 +115,7 @@ pub fn evaluate(
     write_json(&out.join("metrics.json"), &report)?;
     write_json(&out.join("frames.json"), &frames)?;
     write_atomic(&out.join("objects.md"), objects_table(&report).as_bytes()).map_err(|e| write_error(out, e))?;
-    save_png(&out.join("curves.png"), &accuracy_curves(&frames))?;
+    save_png(&out.join("curves.png"), &accuracy_curves(&frames, &options.dataset_name))?;
     Ok(report)
 }
 
@@ -131,8 +134,13 @@ fn evaluate_object(
     let scale = if options.unit_scale { 1.0 } else { (1.0 / object_model.diameter) as f32 };
     let (references, queries) = split_frames(dataset, obj_id, options)?;
     let views = references.iter().map(|f| dataset.load(f)).collect::<Result<Vec<View>, _>>()?;
-    let latent = LatentObject::build(model, model_config, &views, views.len(), scale, &device)?;
+    let mut latent = LatentObject::build(model, model_config, &views, views.len(), scale, &device)?;
     let renderer = NetworkRenderer::new(model.clone(), model_config, &latent, &device)?;
+    if options.config.coarse.template_bank {
+        let start = std::time::Instant::now();
+        latent.render_bank(&renderer, bank::DEFAULT_VIEWS);
+        tracing::info!(obj_id, seconds = start.elapsed().as_secs_f64(), "template bank rendered (once per object)");
+    }
     let symmetries = symmetry_transforms(&object_model.symmetries_discrete, &object_model.symmetries_continuous);
     let name = obj_id.to_string();
     let eval_object = EvalObject {
@@ -145,7 +153,7 @@ fn evaluate_object(
     for (i, frame) in queries.iter().enumerate() {
         let view = dataset.load(frame)?;
         let query = to_query(&view, scale);
-        let found = estimate(&renderer, &query, &options.config).map_err(|source| EvaluateError::Search {
+        let found = estimate(&renderer, &latent, &query, &options.config).map_err(|source| EvaluateError::Search {
             obj_id,
             im_id: frame.im_id,
             source,

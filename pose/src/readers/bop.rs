@@ -183,7 +183,9 @@ fn scene_frames(scene_id: u32, dir: &Path, only: Option<u32>) -> Result<Vec<Fram
         }
         let pinhole = Pinhole { size: image_size(&color_path(dir, im_id))?, k };
         for (gt_index, at, obj_id, pose) in wanted {
-            let camera = make_camera(&format!("{} {at}", gts.path.display()), &pinhole, pose)?;
+            // K comes from scene_camera.json, R and t from scene_gt.json: the error names both.
+            let source = format!("{} {key} and {} {at}", cameras.path.display(), gts.path.display());
+            let camera = make_camera(&source, &pinhole, pose)?;
             let (scene_dir, depth_unit) = (dir.to_path_buf(), depth_scale * MM);
             frames.push(FrameRef { scene_id, im_id, obj_id, gt_index, camera, scene_dir, depth_unit });
         }
@@ -195,8 +197,11 @@ fn scene_frames(scene_id: u32, dir: &Path, only: Option<u32>) -> Result<Vec<Fram
 fn image_camera(cameras: &JsonFile, key: &str, entry: &Value) -> Result<([[f64; 3]; 3], f64), ReaderError> {
     let k: [f64; 9] = cameras.field(entry, key, "cam_K")?;
     let depth_scale: f64 = cameras.field(entry, key, "depth_scale")?;
-    if !(depth_scale.is_finite() && depth_scale > 0.0) {
-        return Err(ReaderError::field(&cameras.path, format!("{key}.depth_scale"), "must be positive"));
+    // Depths are f32 counts times depth_scale mm: 1e39 made every depth inf, 1e-300 every depth 0.
+    let unit = depth_scale * MM;
+    if !((unit as f32) >= f32::MIN_POSITIVE && ((f64::from(u16::MAX) * unit) as f32).is_finite()) {
+        let reason = format!("{depth_scale} must be positive and keep the depths of 16-bit counts within f32");
+        return Err(ReaderError::field(&cameras.path, format!("{key}.depth_scale"), reason));
     }
     Ok(([[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]], depth_scale))
 }
@@ -207,4 +212,51 @@ fn instance_pose(gts: &JsonFile, instance: &Value, at: &str) -> Result<(u32, DMa
     let r: [f64; 9] = gts.field(instance, at, "cam_R_m2c")?;
     let t: [f64; 3] = gts.field(instance, at, "cam_t_m2c")?;
     Ok((obj_id, DMat4::from_mat3_translation(DMat3::from_cols_array(&r).transpose(), DVec3::from(t) * MM)))
+}
+
+#[cfg(test)]
+mod tests {
+    use serde_json::json;
+
+    use super::*;
+
+    /// A scene folder with one 8x6 image of object 1, its camera entry being `camera`.
+    fn scene(camera: Value) -> tempfile::TempDir {
+        let dir = tempfile::tempdir().unwrap();
+        let gt = json!({"0": [{"obj_id": 1, "cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 400]}]});
+        std::fs::write(dir.path().join("scene_camera.json"), json!({ "0": camera }).to_string()).unwrap();
+        std::fs::write(dir.path().join("scene_gt.json"), gt.to_string()).unwrap();
+        std::fs::create_dir(dir.path().join("rgb")).unwrap();
+        image::RgbImage::new(8, 6).save(dir.path().join("rgb/000000.png")).unwrap();
+        dir
+    }
+
+    const K: [f64; 9] = [9.0, 0.0, 3.5, 0.0, 9.5, 2.5, 0.0, 0.0, 1.0];
+
+    #[test]
+    fn a_bad_cam_k_names_scene_camera_json() {
+        // K comes from scene_camera.json; the error named only scene_gt.json (R and t).
+        let good = scene(json!({"cam_K": K, "depth_scale": 1.0}));
+        assert_eq!(scene_frames(2, good.path(), None).unwrap().len(), 1);
+        let bad = scene(json!({"cam_K": [-9.0, 0.0, 3.5, 0.0, 9.5, 2.5, 0.0, 0.0, 1.0], "depth_scale": 1.0}));
+        let e = scene_frames(2, bad.path(), None).unwrap_err().to_string();
+        assert!(e.contains("scene_camera.json 0 and ") && e.contains("scene_gt.json 0[0]: field `K`"), "{e}");
+    }
+
+    #[test]
+    fn a_depth_scale_that_takes_depths_out_of_f32_is_an_error() {
+        // 1e39 is a finite f64 but made every depth inf; 1e-300 made every depth 0.
+        for scale in [1e39, 1e-300, 0.0, -1.0] {
+            let dir = scene(json!({"cam_K": K, "depth_scale": scale}));
+            let e = scene_frames(2, dir.path(), None).unwrap_err().to_string();
+            assert!(e.contains("scene_camera.json: field `0.depth_scale`") && e.contains("within f32"), "{e}");
+        }
+        // The largest and smallest scales of real datasets are fine.
+        for scale in [10.0, 0.1] {
+            assert_eq!(
+                scene_frames(2, scene(json!({"cam_K": K, "depth_scale": scale})).path(), None).unwrap().len(),
+                1
+            );
+        }
+    }
 }

@@ -1,13 +1,14 @@
 //! `eval-recon`'s outputs: `report.json` (the means, the baselines and one entry per object) and
-//! `predictions.png`, a grid with one row per shown target view and the columns reference colour
-//! (the nearest reference view), true depth, predicted depth, sphere depth, nearest-view depth, true
-//! mask, predicted mask. Depth is drawn bright (near, t_z − d/2) to dark (far, t_z + d/2), black
-//! off the mask.
+//! `predictions.png`, a grid under a header row naming its columns, with one row per shown target
+//! view and the columns reference colour (the nearest reference view), true depth, predicted depth,
+//! sphere depth, nearest-view depth, true mask, predicted mask. Depth is drawn bright (near,
+//! t_z − d/2) to dark (far, t_z + d/2), black off the mask.
 
 use std::io::Cursor;
 use std::path::Path;
 
 use image::{ImageFormat, Rgb, RgbImage};
+use latentfusion_core::figure::with_header;
 use latentfusion_core::fsutil::write_atomic;
 use latentfusion_core::shard::SkippedShard;
 use serde::Serialize;
@@ -130,14 +131,22 @@ pub struct GridRow {
 
 /// Gap between cells, pixels.
 const GAP: u32 = 2;
-/// Cells per row.
-const COLUMNS: u32 = 7;
+/// The columns' names, left to right.
+const COLUMNS: [&str; 7] = [
+    "reference\ncolour",
+    "true\ndepth",
+    "predicted\ndepth",
+    "sphere\ndepth",
+    "nearest view\ndepth",
+    "true\nmask",
+    "predicted\nmask",
+];
 
-/// The grid of `rows` (cells of side `size`).
+/// The grid of `rows` (cells of side `size`) under its header row (`with_header` enlarges small cells).
 pub fn predictions_grid(rows: &[GridRow], size: usize) -> RgbImage {
     let s = size as u32;
     let height = (rows.len().max(1) as u32) * (s + GAP) - GAP;
-    let mut img = RgbImage::from_pixel(COLUMNS * (s + GAP) - GAP, height, Rgb([255, 255, 255]));
+    let mut img = RgbImage::from_pixel(COLUMNS.len() as u32 * (s + GAP) - GAP, height, Rgb([255, 255, 255]));
     for (r, row) in rows.iter().enumerate() {
         let depth = |m: &DepthMask| {
             let near = row.t_z - 0.5 * row.diameter;
@@ -165,7 +174,7 @@ pub fn predictions_grid(rows: &[GridRow], size: usize) -> RgbImage {
             }
         }
     }
-    img
+    with_header(&img, &COLUMNS, s, GAP)
 }
 
 /// Writes `image` as a PNG to `path` atomically.
@@ -179,6 +188,8 @@ pub fn write_png(image: &RgbImage, path: &Path) -> Result<(), EvalError> {
 
 #[cfg(test)]
 mod tests {
+    use latentfusion_core::figure::dark_pixels;
+
     use super::*;
 
     fn object(key: &str, model: f64, sphere: f64) -> ObjectReport {
@@ -239,14 +250,22 @@ mod tests {
             nearest_view: near,
         };
         let img = predictions_grid(&[row], s);
-        assert_eq!(img.dimensions(), (7 * 4 - 2, 2));
-        assert_eq!(img.get_pixel(0, 0), &Rgb([255, 0, 0]), "reference colour, pixel 0 red");
-        assert_eq!(img.get_pixel(1, 0), &Rgb([0, 255, 0]), "reference colour, pixel 1 green");
-        assert_eq!(img.get_pixel(4, 0), &Rgb([255, 255, 255]), "true depth at the near plane is white");
-        assert_eq!(img.get_pixel(5, 0), &Rgb([51, 51, 51]), "the far plane is dark grey");
-        assert_eq!(img.get_pixel(4, 1), &Rgb([0, 0, 0]), "background is black");
-        assert_eq!(img.get_pixel(8, 0), &Rgb([0, 0, 0]), "empty prediction");
-        assert_eq!(img.get_pixel(20, 0), &Rgb([255, 255, 255]), "true mask");
-        assert_eq!(img.get_pixel(24, 0), &Rgb([0, 0, 0]), "predicted mask empty");
+        // 2 px cells are enlarged 32 times (to 64 px) under the header row.
+        let k = 32;
+        assert_eq!(img.width(), k * (7 * 4 - 2));
+        let header = img.height() - k * 2;
+        let at = |x: u32, y: u32| img.get_pixel(k * x + k / 2, header + k * y + k / 2);
+        assert_eq!(at(0, 0), &Rgb([255, 0, 0]), "reference colour, pixel 0 red");
+        assert_eq!(at(1, 0), &Rgb([0, 255, 0]), "reference colour, pixel 1 green");
+        assert_eq!(at(4, 0), &Rgb([255, 255, 255]), "true depth at the near plane is white");
+        assert_eq!(at(5, 0), &Rgb([51, 51, 51]), "the far plane is dark grey");
+        assert_eq!(at(4, 1), &Rgb([0, 0, 0]), "background is black");
+        assert_eq!(at(8, 0), &Rgb([0, 0, 0]), "empty prediction");
+        assert_eq!(at(20, 0), &Rgb([255, 255, 255]), "true mask");
+        assert_eq!(at(24, 0), &Rgb([0, 0, 0]), "predicted mask empty");
+        for c in 0..7 {
+            let dark = dark_pixels(&img, c * 4 * k..(c * 4 + 2) * k, 0..header);
+            assert!(dark > 20, "column {c} is named in the header");
+        }
     }
 }

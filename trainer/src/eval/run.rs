@@ -58,7 +58,7 @@ pub fn eval_recon(options: &EvalOptions) -> Result<Report, EvalError> {
         let reason = format!("no objects to evaluate in {} (its readable shards hold none)", options.data.display());
         return Err(EvalError::Options(reason));
     }
-    let device = worker_devices(1, 0).swap_remove(0);
+    let device = worker_devices(1, 0)?.swap_remove(0);
     let loaded = load_model(&options.checkpoint, options.config.as_deref(), &device)?;
     let count = options.objects.unwrap_or(usize::MAX).min(source.len());
     let (size, dist) = (loaded.config.image_size, loaded.config.camera_dist as f32);
@@ -262,7 +262,10 @@ mod tests {
         assert_eq!(json["per_object"][1]["key"], "sphere1");
         assert!(json["baselines"]["sphere"]["depth_l1"].as_f64().unwrap() < 2e-4);
         let grid = image::open(out.join("predictions.png")).unwrap();
-        assert_eq!(grid.height(), 2 * 3 * 34 - 2, "two objects × three target views");
+        // Two objects × three target views of 32 px cells, enlarged twice (to 64 px) under a header row.
+        assert_eq!(grid.width(), 2 * (7 * 34 - 2), "seven columns");
+        let header = grid.height() - 2 * (2 * 3 * 34 - 2);
+        assert!((20..60).contains(&header), "six rows under a header row of {header} px");
         // The run directory of the export works too, and one object can be picked.
         let first = eval_recon(&EvalOptions { checkpoint: model_dir, objects: Some(1), ..options }).unwrap();
         assert_eq!((first.objects, &first.per_object[0]), (1, &report.per_object[0]));

@@ -73,14 +73,20 @@ impl StepMetrics {
             step_s,
         }
     }
+
+    /// The loss terms of the step.
+    pub fn terms(&self) -> LossTerms {
+        let (input_depth, input_mask) = (self.input_depth, self.input_mask);
+        LossTerms { total: self.loss, depth: self.depth, mask: self.mask, input_depth, input_mask }
+    }
 }
 
 /// The open metrics file and the losses so far (for the plot).
 pub struct MetricsLog {
     path: PathBuf,
     file: BufWriter<File>,
-    /// (step, loss) of every logged step, in order.
-    pub losses: Vec<(u64, f64)>,
+    /// (step, loss terms) of every logged step, in order.
+    pub losses: Vec<(u64, LossTerms)>,
 }
 
 impl MetricsLog {
@@ -106,7 +112,7 @@ impl MetricsLog {
             writeln!(file, "{}", serde_json::to_string(m).expect("metrics serialise")).map_err(io)?;
         }
         file.flush().map_err(io)?;
-        let losses = kept.iter().map(|m| (m.step, m.loss)).collect();
+        let losses = kept.iter().map(|m| (m.step, m.terms())).collect();
         Ok(MetricsLog { path, file, losses })
     }
 
@@ -116,7 +122,7 @@ impl MetricsLog {
         writeln!(self.file, "{line}")
             .and_then(|()| self.file.flush())
             .map_err(|source| TrainError::Io { path: self.path.clone(), source })?;
-        self.losses.push((metrics.step, metrics.loss));
+        self.losses.push((metrics.step, metrics.terms()));
         Ok(())
     }
 }
@@ -150,7 +156,9 @@ mod tests {
         }
         drop(log);
         let log = MetricsLog::open(dir.path(), 3).unwrap();
-        assert_eq!(log.losses, [(1, 1.0), (2, 2.0), (3, 3.0)]);
+        let totals: Vec<(u64, f64)> = log.losses.iter().map(|(s, t)| (*s, t.total)).collect();
+        assert_eq!(totals, [(1, 1.0), (2, 2.0), (3, 3.0)]);
+        assert_eq!(log.losses[2].1, LossTerms { total: 3.0, depth: 1.0, mask: 2.0, ..LossTerms::default() });
         let back = read_metrics(&dir.path().join("metrics.jsonl")).unwrap();
         assert_eq!(back, [metrics(1), metrics(2), metrics(3)]);
         assert_eq!(back[0].views_per_s, 32.0);
@@ -163,6 +171,6 @@ mod tests {
         let line = serde_json::to_string(&metrics(1)).unwrap().replace(",\"allreduce_s\":0.0", "");
         assert!(!line.contains("allreduce_s"), "{line}");
         std::fs::write(dir.path().join("metrics.jsonl"), format!("{line}\n")).unwrap();
-        assert_eq!(MetricsLog::open(dir.path(), 5).unwrap().losses, [(1, 1.0)]);
+        assert_eq!(MetricsLog::open(dir.path(), 5).unwrap().losses, [(1, metrics(1).terms())]);
     }
 }

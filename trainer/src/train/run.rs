@@ -102,7 +102,7 @@ pub fn train_in(options: &RunOptions, group: &dyn ProcessGroup) -> Result<RunSum
     let resumed = check_run_dir(options, &checkpoints)?;
     // Every rank has read the run directory before rank 0 writes to it.
     group.barrier();
-    let bases = worker_devices(config.workers, group.local_rank() * config.workers);
+    let bases = worker_devices(config.workers, group.local_rank() * config.workers)?;
     let devices: Vec<Device> = bases.iter().map(|d| d.clone().autodiff()).collect();
     let mut model = init_model(model_config, config.seed, &devices[0])?;
     let mut optim = adam(config);
@@ -290,7 +290,9 @@ fn save(
     let Some(metrics) = metrics else { return Ok(state.clone()) };
     let state = checkpoints.save(model, optim, state)?;
     let path = checkpoints.run_dir().join("loss.png");
-    loss_plot(&metrics.losses).save(&path).map_err(|e| TrainError::Export { path, reason: e.to_string() })?;
+    loss_plot(&metrics.losses, &checkpoints.run_dir().display().to_string())
+        .save(&path)
+        .map_err(|e| TrainError::Export { path, reason: e.to_string() })?;
     Ok(state)
 }
 

@@ -10,6 +10,39 @@ use ::gltf::buffer::{Data, View};
 use ::gltf::mesh::Semantic;
 use ::gltf::{Document, Primitive};
 
+/// A GLB's length field covers its 12-byte header (the gltf crate subtracts the header unchecked).
+pub(super) fn check_glb_header(bytes: &[u8]) -> Result<(), String> {
+    let length = bytes.get(8..12).and_then(|l| <[u8; 4]>::try_from(l).ok()).map(u32::from_le_bytes);
+    match length {
+        Some(n) if bytes.starts_with(b"glTF") && n < 12 => Err(format!("GLB length {n} is shorter than its header")),
+        _ => Ok(()),
+    }
+}
+
+/// Every primitive attribute names an existing accessor (gltf-json's validation indexes the
+/// POSITION accessor before it checks the index).
+pub(super) fn check_attribute_indices(root: &::gltf::json::Root) -> Result<(), String> {
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            if let Some(a) = primitive.attributes.values().find(|a| a.value() >= root.accessors.len()) {
+                return Err(format!("mesh {m} primitive {p}: attribute accessor {} does not exist", a.value()));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Each image has a `mimeType` when it has a bufferView and a `uri` when it has none (glTF 2.0
+/// §5.18; the gltf crate unwraps both).
+pub(super) fn check_images(document: &Document) -> Result<(), String> {
+    let lacking =
+        |i: &::gltf::json::Image| if i.buffer_view.is_some() { i.mime_type.is_none() } else { i.uri.is_none() };
+    match document.as_json().images.iter().position(lacking) {
+        Some(i) => Err(format!("image {i} has a bufferView but no mimeType, or neither a bufferView nor a uri")),
+        None => Ok(()),
+    }
+}
+
 /// Every bufferView and accessor of `document` lies inside the bytes of `buffers`; the error names
 /// the first that does not.
 pub(super) fn check_ranges(document: &Document, buffers: &[Data]) -> Result<(), String> {
@@ -191,6 +224,47 @@ mod tests {
         for (i, (primitive, accessor, expect)) in cases.into_iter().enumerate() {
             let path = write(dir.path(), &format!("case{i}.glb"), &glb(&document(buffer, primitive, accessor), &bin));
             malformed(&path, expect);
+        }
+    }
+
+    #[test]
+    fn headers_and_references_that_panicked_the_gltf_crate_are_malformed_or_untextured() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut bin = triangle_bytes();
+        bin.resize(100, 0);
+        let buffer = r#"{"byteLength":100}"#;
+        // A GLB length below its 12-byte header (the gltf crate subtracted the header unchecked).
+        let mut short = glb(&document(buffer, "", ""), &bin);
+        short[8..12].copy_from_slice(&4u32.to_le_bytes());
+        malformed(&write(dir.path(), "short.glb", &short), "GLB length 4 is shorter than its header");
+        // A POSITION accessor that does not exist (gltf-json's validation indexed it).
+        let missing = glb(&document(buffer, r#""attributes":{"POSITION":9},"#, ""), &bin);
+        malformed(&write(dir.path(), "missing.glb", &missing), "primitive 0: attribute accessor 9 does not exist");
+        // An image with a bufferView but no mimeType, or with neither bufferView nor uri (the gltf
+        // crate unwrapped both): the mesh loads untextured.
+        let image = r#""images":[{"bufferView":1,"mimeType":"image/png"}]"#;
+        for (name, images) in [("nomime.glb", r#""images":[{"bufferView":1}]"#), ("nosource.glb", r#""images":[{}]"#)] {
+            let json = document(buffer, "", "").replace(image, images);
+            let m = load_mesh(&write(dir.path(), name, &glb(&json, &bin))).unwrap();
+            assert!(m.materials.iter().all(|s| s.texture.is_none()) && m.triangles.len() == 1, "{name}");
+        }
+    }
+
+    #[test]
+    fn node_graphs_that_reach_a_node_twice_are_malformed() {
+        // A node listing its child twice per level cost 2^depth visits of the child's mesh (glTF 2.0
+        // §3.5.3: a node has one parent at most); a cycle was cut only by the depth limit.
+        let dir = tempfile::tempdir().unwrap();
+        let mut bin = triangle_bytes();
+        bin.resize(100, 0);
+        let json = document(r#"{"byteLength":100}"#, "", "");
+        let cases = [
+            ("twice.glb", r#""nodes":[{"children":[1,1]},{"mesh":0}]"#, "node 1 is reached twice"),
+            ("cycle.glb", r#""nodes":[{"mesh":0,"children":[0]}]"#, "node 0 is reached twice"),
+        ];
+        for (name, nodes, expect) in cases {
+            let text = json.replace(r#""nodes":[{"mesh":0}]"#, nodes);
+            malformed(&write(dir.path(), name, &glb(&text, &bin)), expect);
         }
     }
 }

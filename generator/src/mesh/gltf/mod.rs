@@ -8,6 +8,7 @@ mod check;
 #[cfg(test)]
 mod fixtures;
 
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -21,7 +22,7 @@ use image::RgbImage;
 
 use super::{MeshError, SourceMaterial, TriMesh, check_indices};
 
-/// Deepest node hierarchy followed (guards against cyclic node graphs).
+/// Deepest node hierarchy followed (bounds the recursion; cycles are nodes reached twice).
 const MAX_DEPTH: usize = 256;
 
 /// What a node visit needs besides the node.
@@ -30,28 +31,37 @@ struct Ctx<'a> {
     buffers: &'a [BufferData],
     /// Slot of primitives without a material (one past the file's materials).
     default_slot: u32,
+    /// The nodes visited so far, by index: a node reached twice is malformed (glTF 2.0 §3.5.3: a node
+    /// has at most one parent), or a graph listing one child twice per level costs 2^depth visits.
+    visited: RefCell<Vec<bool>>,
 }
 
 /// Loads a .gltf or .glb file. Not validated: [`super::load_mesh`] validates.
 pub fn load_gltf(path: &Path) -> Result<TriMesh, MeshError> {
     let malformed = |reason: String| MeshError::Malformed { path: path.to_owned(), reason };
     let bytes = std::fs::read(path).map_err(|source| MeshError::Io { path: path.to_owned(), source })?;
+    check::check_glb_header(&bytes).map_err(malformed)?;
     let Gltf { document, blob } = Gltf::from_slice_without_validation(&bytes).map_err(|e| malformed(e.to_string()))?;
     let required: Vec<&str> = document.extensions_required().collect();
     if !required.is_empty() {
         return Err(malformed(format!("requires unsupported extension(s) {}", required.join(", "))));
     }
-    let document = Document::from_json(document.into_json()).map_err(|e| malformed(e.to_string()))?;
+    let json = document.into_json();
+    check::check_attribute_indices(&json).map_err(malformed)?;
+    let document = Document::from_json(json).map_err(|e| malformed(e.to_string()))?;
     let buffers = ::gltf::import_buffers(&document, path.parent(), blob).map_err(|e| malformed(e.to_string()))?;
     check::check_ranges(&document, &buffers).map_err(malformed)?;
-    let images = ::gltf::import_images(&document, path.parent(), &buffers).unwrap_or_else(|e| {
+    let images = check::check_images(&document)
+        .and_then(|()| ::gltf::import_images(&document, path.parent(), &buffers).map_err(|e| e.to_string()));
+    let images = images.unwrap_or_else(|e| {
         tracing::warn!("{}: images not loaded ({e}); materials left untextured", path.display());
         Vec::new()
     });
     let scene = document.default_scene().or_else(|| document.scenes().next());
     let scene = scene.ok_or_else(|| malformed("no scene".into()))?;
     let mut materials = materials(&document, &images, path);
-    let ctx = Ctx { path, buffers: &buffers, default_slot: materials.len() as u32 };
+    let visited = RefCell::new(vec![false; document.nodes().len()]);
+    let ctx = Ctx { path, buffers: &buffers, default_slot: materials.len() as u32, visited };
     let mut mesh = TriMesh::default();
     for node in scene.nodes() {
         visit(&ctx, node, Mat4::IDENTITY, 0, &mut mesh).map_err(malformed)?;
@@ -67,6 +77,9 @@ pub fn load_gltf(path: &Path) -> Result<TriMesh, MeshError> {
 fn visit(ctx: &Ctx, node: Node, parent: Mat4, depth: usize, out: &mut TriMesh) -> Result<(), String> {
     if depth > MAX_DEPTH {
         return Err(format!("node hierarchy deeper than {MAX_DEPTH} (cyclic?) at node {}", node.index()));
+    }
+    if std::mem::replace(&mut ctx.visited.borrow_mut()[node.index()], true) {
+        return Err(format!("node {} is reached twice (a glTF node has at most one parent)", node.index()));
     }
     let world_from_node = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
     for primitive in node.mesh().iter().flat_map(|m| m.primitives()) {
