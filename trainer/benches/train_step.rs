@@ -12,33 +12,45 @@
 //! Both sides run in fresh subprocesses (this binary with `--worker SPEC`, and Python), so each peak
 //! RSS is its own: they read the same spec JSON (the model config, cameras, optimizer) and the same
 //! f32 image file from bench-out/. `--parity` also hands the Burn model's initial weights to PyTorch
-//! and checks that the first step's losses agree. Writes bench-out/train_step.json.
+//! and checks that the first step's losses agree. `--profile` times the stages of the timed steps from
+//! inside the trainer (the `latentfusion::stage` tracing spans of `LatentFusion::encode`/`render` and
+//! of the loss and backward). Writes bench-out/train_step.json.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Instant;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor};
+use burn::optim::ModuleOptimizer;
+use burn::tensor::Device;
+use clap::Parser;
 use glam::{Quat, Vec3};
 use latentfusion_core::fsutil::write_atomic;
 use latentfusion_core::rotation::random_rotation;
 use latentfusion_core::seed::{self, Rng};
 use latentfusion_core::{Intrinsics, Rigid, Viewport};
 use latentfusion_trainer::config::LatentFusionConfig;
-use latentfusion_trainer::data::{Batch, BatchTensors, ViewArrays};
+use latentfusion_trainer::data::{Batch, ViewArrays};
 use latentfusion_trainer::latentfusion::LatentFusion;
 use latentfusion_trainer::train::{
-    DepthLoss, LossConfig, Objective, RunConfig, TrainConfig, adam, batch_gradients, export_safetensors,
-    forward_losses, init_model, view_losses,
+    DepthLoss, LossConfig, Objective, RunConfig, TrainConfig, adam, batch_gradients, export_safetensors, init_model,
 };
-use latentfusion_trainer::transform::{camera_to_object, object_to_camera};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
+use tracing::span::Id;
+use tracing::{Subscriber, debug_span};
+use tracing_subscriber::layer::{Context, Layer, SubscriberExt};
+use tracing_subscriber::registry::LookupSpan;
 
-/// The profiled stages, in order (the same names as bench_train_torch.py's STAGES).
+/// The allocator of the `latentfusion` binary, so that the step is timed as `latentfusion train` runs it.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// The profiled stages, in order (the same names as bench_train_torch.py's STAGES): the
+/// `latentfusion::stage` spans of the trainer, and the optimizer step timed here.
 const STAGES: [&str; 11] = [
     "g_pix",
     "p_up+g_cam",
@@ -53,29 +65,61 @@ const STAGES: [&str; 11] = [
     "optimizer",
 ];
 
+/// The tracing target of the trainer's stage spans.
+const STAGE_TARGET: &str = "latentfusion::stage";
+
 /// The seed stream of the bench's images and cameras.
 const DATA_STREAM: u64 = 3;
 
 /// Relative difference allowed between the two sides' first-step losses with `--parity`.
-const PARITY_TOLERANCE: f64 = 1e-4;
+const PARITY_TOLERANCE: f64 = 1e-6;
 
-const USAGE: &str = "usage: train_step [--config paper-128|cpu-small|smoke|PATH] [--threads N] [--warmup N] \
-                     [--steps N] [--objects N] [--views-in N] [--views-out N] [--seed N] [--profile] \
-                     [--parity] [--no-torch]";
-
-/// Command-line options.
+/// Training step time of the LatentFusion network, Burn on Flex against PyTorch in the same run.
+#[derive(Parser, Debug)]
+#[command(name = "train_step")]
 struct Args {
+    /// The `[model]` of configs/NAME.toml, or of a config file.
+    #[arg(long = "config", default_value = "paper-128")]
     preset: String,
+    /// Threads of each side (rayon; OpenMP and MKL for PyTorch).
+    #[arg(long, default_value_t = 2, value_parser = positive)]
     threads: usize,
+    /// Untimed steps first.
+    #[arg(long, default_value_t = 2)]
     warmup: usize,
+    /// Timed steps (the median is reported).
+    #[arg(long, default_value_t = 5, value_parser = positive)]
     steps: usize,
+    /// Objects per batch.
+    #[arg(long, default_value_t = 1, value_parser = positive)]
     objects: usize,
+    /// Input views per object.
+    #[arg(long, default_value_t = 2, value_parser = positive)]
     views_in: usize,
+    /// Target views per object.
+    #[arg(long, default_value_t = 2, value_parser = positive)]
     views_out: usize,
+    /// Seed of the weights, images and cameras.
+    #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Per-stage times of the timed steps.
+    #[arg(long)]
     profile: bool,
+    /// Run the Burn steps inside the rayon pool: every op's parallel parts then start on the stack of
+    /// the op, so that a sampling profiler attributes them (docs/performance.md).
+    #[arg(long)]
+    in_pool: bool,
+    /// Start PyTorch from the Burn model's weights and compare the losses of every step.
+    #[arg(long)]
     parity: bool,
-    torch: bool,
+    /// Burn only.
+    #[arg(long)]
+    no_torch: bool,
+    /// Passed by `cargo bench`.
+    #[arg(long, hide = true)]
+    bench: bool,
+    /// Internal: run the Burn side of the spec file SPEC.
+    #[arg(long, hide = true, value_name = "SPEC")]
     worker: Option<PathBuf>,
 }
 
@@ -99,6 +143,7 @@ struct Spec {
     /// Where the Burn worker exports its initial weights and PyTorch loads them (`--parity`).
     weights: Option<PathBuf>,
     profile: bool,
+    in_pool: bool,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -148,11 +193,17 @@ struct ArraySpec {
     shape: Vec<usize>,
 }
 
+/// A count of at least 1.
+fn positive(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 fn main() {
-    let args = parse_args().unwrap_or_else(|e| {
-        eprintln!("train_step: {e}\n{USAGE}");
-        std::process::exit(2)
-    });
+    let args = Args::parse();
     let outcome = match &args.worker {
         Some(spec) => burn_worker(spec).map(|result| println!("{result}")),
         None => bench(&args),
@@ -161,49 +212,6 @@ fn main() {
         eprintln!("train_step: {e}");
         std::process::exit(1);
     }
-}
-
-fn parse_args() -> Result<Args, String> {
-    let mut args = Args {
-        preset: "paper-128".into(),
-        threads: 2,
-        warmup: 2,
-        steps: 5,
-        objects: 1,
-        views_in: 2,
-        views_out: 2,
-        seed: 0,
-        profile: false,
-        parity: false,
-        torch: true,
-        worker: None,
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(flag) = it.next() {
-        let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
-        let number = |text: String| text.parse::<usize>().map_err(|e| format!("{flag} {text}: {e}"));
-        match flag.as_str() {
-            "--bench" => {} // cargo bench passes it
-            "--config" => args.preset = value()?,
-            "--threads" => args.threads = number(value()?)?.max(1),
-            "--warmup" => args.warmup = number(value()?)?,
-            "--steps" => args.steps = number(value()?)?.max(1),
-            "--objects" => args.objects = number(value()?)?.max(1),
-            "--views-in" => args.views_in = number(value()?)?.max(1),
-            "--views-out" => args.views_out = number(value()?)?.max(1),
-            "--seed" => args.seed = number(value()?)? as u64,
-            "--profile" => args.profile = true,
-            "--parity" => args.parity = true,
-            "--no-torch" => args.torch = false,
-            "--worker" => args.worker = Some(PathBuf::from(value()?)),
-            "-h" | "--help" => {
-                println!("{USAGE}");
-                std::process::exit(0)
-            }
-            other => return Err(format!("unknown argument {other}")),
-        }
-    }
-    Ok(args)
 }
 
 /// The `[model]` section of `configs/NAME.toml` (the file a user edits), or of the file at `name`.
@@ -237,11 +245,13 @@ fn bench(args: &Args) -> Result<(), String> {
         spec.warmup,
         spec.steps
     );
+    let load_before = load_average();
+    println!("load average (1, 5, 15 min) before: {load_before}");
     let exe = std::env::current_exe().map_err(|e| format!("current_exe: {e}"))?;
     let mut burn = Command::new(exe);
     burn.arg("--worker").arg(&spec_path).env("RAYON_NUM_THREADS", spec.threads.to_string());
     let burn = run_json(burn, "the Burn worker")?;
-    let torch = match (args.torch, torch_python(&root)) {
+    let torch = match (!args.no_torch, torch_python(&root)) {
         (false, _) => json!({"skipped": "--no-torch"}),
         (true, None) => {
             println!(
@@ -261,10 +271,13 @@ fn bench(args: &Args) -> Result<(), String> {
     if let Some(weights) = &spec.weights {
         let _ = std::fs::remove_file(weights);
     }
+    let load_after = load_average();
+    println!("load average (1, 5, 15 min) after: {load_after} (on {} cores)", num_cores());
     let checks = report(&spec, &burn, &torch);
     let report = json!({"preset": spec.preset, "config": spec.config, "objects": spec.objects,
         "views_in": spec.views_in, "views_out": spec.views_out, "threads": spec.threads, "warmup": spec.warmup,
-        "steps": spec.steps, "burn": burn, "torch": torch, "checks": checks});
+        "steps": spec.steps, "burn": burn, "torch": torch, "checks": checks,
+        "load_average": {"before": load_before, "after": load_after, "cores": num_cores()}});
     let path = out.join("train_step.json");
     let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     write_atomic(&path, text.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -273,6 +286,18 @@ fn bench(args: &Args) -> Result<(), String> {
         Some(failed) => Err(format!("checks failed: {failed:?}")),
         None => Ok(()),
     }
+}
+
+/// The 1, 5 and 15 minute load averages of the machine (`/proc/loadavg`), or "unknown".
+fn load_average() -> String {
+    let text = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let fields: Vec<&str> = text.split_whitespace().take(3).collect();
+    if fields.len() == 3 { fields.join(" ") } else { "unknown".into() }
+}
+
+/// Logical cores of the machine.
+fn num_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, usize::from)
 }
 
 /// Runs `cmd` (stderr passed through) and parses the last line of its stdout as JSON.
@@ -329,6 +354,7 @@ fn write_inputs(args: &Args, config: LatentFusionConfig, out: &Path, spec_path: 
         data: DataSpec { file: "train_step.data.f32".into(), arrays: arrays.collect() },
         weights: args.parity.then(|| out.join("train_step.init.safetensors")),
         profile: args.profile,
+        in_pool: args.in_pool,
     };
     let text = serde_json::to_string(&spec).map_err(|e| e.to_string())?;
     write_atomic(spec_path, text.as_bytes()).map_err(|e| format!("{}: {e}", spec_path.display()))?;
@@ -406,7 +432,7 @@ fn report(spec: &Spec, burn: &Value, torch: &Value) -> Value {
     if let (Some(b), Some(t)) = (num(burn, "median_s"), num(torch, "median_s")) {
         let memory = num(burn, "peak_mb").zip(num(torch, "peak_mb")).map(|(mb_burn, mb_torch)| mb_burn / mb_torch);
         println!(
-            "burn / torch: {:.2}x step time (target ≤ 1.5x), {:.2}x peak memory",
+            "burn / torch: {:.2}x step time (targets in docs/performance.md), {:.2}x peak memory",
             b / t,
             memory.unwrap_or(f64::NAN)
         );
@@ -456,7 +482,7 @@ fn print_profile(burn: &Value, torch: Option<&Value>) {
     let Some(b) = stages(burn) else { return };
     let t = torch.and_then(stages);
     let (bt, tt) = (b.iter().sum::<f64>(), t.as_ref().map(|t| t.iter().sum::<f64>()));
-    println!("profile (median over {} extra steps):", burn["steps"]);
+    println!("profile (median ms per stage; Burn: the {} timed steps, PyTorch: as many extra steps):", burn["steps"]);
     println!("  {:<20} {:>10} {:>6} {:>10} {:>6} {:>8}", "stage", "burn ms", "%", "torch ms", "%", "ratio");
     for (i, stage) in STAGES.iter().chain(["total"].iter()).enumerate() {
         let (bs, ts) = if i < STAGES.len() { (b[i], t.as_ref().map(|t| t[i])) } else { (bt, tt) };
@@ -470,12 +496,18 @@ fn print_profile(burn: &Value, torch: Option<&Value>) {
 
 // ------------------------------------------------------------------------------------------ Burn worker
 
-/// The Burn side in its own process: seeded init, `warmup + steps` trainer steps, peak RSS, profile.
+/// The Burn side in its own process: seeded init, `warmup + steps` trainer steps, peak RSS, and with
+/// `profile` the stage spans of the timed steps.
 fn burn_worker(spec_path: &Path) -> Result<Value, String> {
     let text = std::fs::read_to_string(spec_path).map_err(|e| format!("{}: {e}", spec_path.display()))?;
     let spec: Spec = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", spec_path.display()))?;
     // RAYON_NUM_THREADS is set by the parent; this only matters when the worker is run by hand.
     let _ = rayon::ThreadPoolBuilder::new().num_threads(spec.threads).build_global();
+    let stages = StageTimes::default();
+    if spec.profile {
+        let subscriber = tracing_subscriber::registry().with(stages.clone());
+        tracing::subscriber::set_global_default(subscriber).map_err(|e| format!("stage spans: {e}"))?;
+    }
     let base_mb = status_mb("VmRSS");
     let device = Device::flex().autodiff();
     let mut model = init_model(&spec.config, spec.seed, &device).map_err(|e| e.to_string())?;
@@ -496,29 +528,65 @@ fn burn_worker(spec_path: &Path) -> Result<Value, String> {
     let o = &spec.optimizer;
     let mut optim = adam(&TrainConfig { lr: o.lr, betas: o.betas, epsilon: o.epsilon, ..TrainConfig::paper() });
     let devices = [device.clone()];
-    let (mut seconds, mut losses, mut cpu) = (Vec::new(), Vec::new(), 0.0);
+    let (mut seconds, mut losses, mut cpu, mut profile) = (Vec::new(), Vec::new(), 0.0, Vec::new());
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(spec.threads).build().map_err(|e| e.to_string())?;
     for step in 0..spec.warmup + spec.steps {
+        stages.take();
         let (start, start_cpu) = (Instant::now(), cpu_seconds());
-        let (grads, terms) = batch_gradients(&model, &batch, &devices, 1, &objective, step as u64);
-        model = optim.step(o.lr, model, grads);
+        let run = |model: LatentFusion, optim: &mut ModuleOptimizer| {
+            let (grads, terms) = batch_gradients(&model, &batch, &devices, 1, &objective, step as u64);
+            (debug_span!(target: STAGE_TARGET, "optimizer").in_scope(|| optim.step(o.lr, model, grads)), terms)
+        };
+        let (next, terms) = match spec.in_pool {
+            true => pool.install(|| run(model, &mut optim)),
+            false => run(model, &mut optim),
+        };
+        model = next;
         seconds.push(start.elapsed().as_secs_f64());
         losses.push(terms.total);
         if step >= spec.warmup {
             cpu += cpu_seconds() - start_cpu;
+            profile.push(stages.take());
         }
         eprintln!("[burn] step {}: {:.3} s, loss {:.6}", step + 1, seconds[step], terms.total);
     }
     let peak_mb = status_mb("VmHWM");
     let timed = seconds[spec.warmup..].to_vec();
-    let params = model.num_params();
-    let profile = match spec.profile {
-        true => Some(profile(model, &batch, &device, &objective, &mut optim, &spec)?),
-        false => None,
-    };
-    Ok(json!({"ok": true, "params": params, "step_s": seconds, "median_s": median(&timed),
+    let stage = |name: &str| median(&profile.iter().map(|p| p.get(name).copied().unwrap_or(0.0)).collect::<Vec<_>>());
+    let profile: Option<HashMap<&str, f64>> = spec.profile.then(|| STAGES.iter().map(|s| (*s, stage(s))).collect());
+    Ok(json!({"ok": true, "params": model.num_params(), "step_s": seconds, "median_s": median(&timed),
         "min_s": timed.iter().copied().fold(f64::INFINITY, f64::min), "timed_s": timed, "losses": losses,
         "peak_mb": peak_mb, "base_mb": base_mb, "cpu_per_wall": cpu / seconds[spec.warmup..].iter().sum::<f64>(),
         "threads": rayon::current_num_threads(), "steps": spec.steps, "profile": profile}))
+}
+
+/// Seconds spent inside each `latentfusion::stage` span since the last [`StageTimes::take`].
+#[derive(Clone, Default)]
+struct StageTimes(Arc<Mutex<HashMap<&'static str, Duration>>>);
+
+/// When the current stretch of a span began.
+struct Entered(Instant);
+
+impl StageTimes {
+    /// The seconds per stage, and a fresh start.
+    fn take(&self) -> HashMap<&'static str, f64> {
+        let mut times = self.0.lock().expect("stage times");
+        times.drain().map(|(name, d)| (name, d.as_secs_f64())).collect()
+    }
+}
+
+impl<S: Subscriber + for<'a> LookupSpan<'a>> Layer<S> for StageTimes {
+    fn on_enter(&self, id: &Id, ctx: Context<'_, S>) {
+        let Some(span) = ctx.span(id).filter(|s| s.metadata().target() == STAGE_TARGET) else { return };
+        span.extensions_mut().replace(Entered(Instant::now()));
+    }
+
+    fn on_exit(&self, id: &Id, ctx: Context<'_, S>) {
+        let Some(span) = ctx.span(id) else { return };
+        if let Some(Entered(start)) = span.extensions().get::<Entered>() {
+            *self.0.lock().expect("stage times").entry(span.name()).or_default() += start.elapsed();
+        }
+    }
 }
 
 /// The batch from the spec's cameras and the data file (target colour is unused: zeros).
@@ -563,88 +631,6 @@ fn load_batch(spec_path: &Path, spec: &Spec) -> Result<Batch, String> {
         input,
         target,
     })
-}
-
-/// Median seconds per stage over `spec.steps` extra steps run stage by stage. The stages are the calls
-/// of `LatentFusion::encode` and `render`; the first step's loss is checked against `forward_losses`.
-fn profile(
-    mut model: LatentFusion,
-    batch: &Batch,
-    device: &Device,
-    objective: &Objective,
-    optim: &mut ModuleOptimizer,
-    spec: &Spec,
-) -> Result<Value, String> {
-    let (reference, _) = forward_losses(&model, batch.to_tensors(device), objective, 0);
-    let loss = &objective.loss;
-    let reference = loss.depth_weight * f64::from(reference.depth.into_scalar::<f32>())
-        + loss.mask_weight * f64::from(reference.mask.into_scalar::<f32>());
-    let mut runs: Vec<Vec<f64>> = Vec::new();
-    for step in 0..spec.steps {
-        let (next, seconds, value) = staged_step(model, &batch.to_tensors(device), objective, optim, spec.optimizer.lr);
-        if step == 0 && (value - reference).abs() > 1e-5 * reference.abs().max(1.0) {
-            return Err(format!("profiled loss {value} differs from the trainer's forward_losses {reference}"));
-        }
-        model = next;
-        runs.push(seconds);
-    }
-    let stage = |i: usize| median(&runs.iter().map(|r| r[i]).collect::<Vec<_>>());
-    Ok(STAGES.iter().enumerate().map(|(i, s)| (s.to_string(), json!(stage(i)))).collect())
-}
-
-/// One step with a clock reading after each of [`STAGES`] (Flex runs eagerly, so each stage's work
-/// is done when its call returns); returns the updated model, the seconds per stage and the loss.
-fn staged_step(
-    model: LatentFusion,
-    t: &BatchTensors,
-    objective: &Objective,
-    optim: &mut ModuleOptimizer,
-    lr: f64,
-) -> (LatentFusion, Vec<f64>, f64) {
-    let mut last = Instant::now();
-    let mut seconds = Vec::with_capacity(STAGES.len());
-    let mut mark = || {
-        seconds.push(last.elapsed().as_secs_f64());
-        last = Instant::now();
-    };
-    let flat = |x: Tensor<5>| {
-        let [b, v, c, h, w] = x.dims();
-        x.reshape([b * v, c, h, w])
-    };
-    let [b, v_in, _, _, _] = t.input.color.dims();
-    let [_, v_out, _, _, _] = t.target.color.dims();
-    let depth = objective.input_depth.then(|| flat(t.input.depth.clone()));
-    let z = model.pixel_encoder.forward(flat(t.input.color.clone()), flat(t.input.mask.clone()), depth);
-    mark();
-    let z = model.camera_encoder.forward(model.unproject.forward(z));
-    mark();
-    let z = camera_to_object(z, &t.input.camera, model.voxels);
-    mark();
-    let z = model.object_encoder.forward(z);
-    let [_, c, d, h, w] = z.dims();
-    let latent = model.fusion.forward(z.reshape([b, v_in, c, d, h, w]));
-    mark();
-    let z = model.object_decoder.forward(latent);
-    mark();
-    let [_, c, d, h, w] = z.dims();
-    let z = z.unsqueeze_dim::<6>(1).expand([b, v_out, c, d, h, w]).reshape([b * v_out, c, d, h, w]);
-    let z = object_to_camera(z, &t.target.camera, [d, h, w]);
-    mark();
-    let z = model.camera_decoder.forward(z);
-    mark();
-    let (depth, mask_logits) = model.heads.forward(model.pixel_decoder.forward(model.project.forward(z)));
-    mark();
-    let loss = &objective.loss;
-    let terms = view_losses(depth, mask_logits, flat(t.target.depth.clone()), flat(t.target.mask.clone()), loss, 0);
-    let total = terms.depth.mul_scalar(loss.depth_weight) + terms.mask.mul_scalar(loss.mask_weight);
-    let value = f64::from(total.clone().into_scalar::<f32>());
-    mark();
-    let grads = total.backward();
-    mark();
-    let grads = GradientsParams::from_grads(grads, &model);
-    let model = optim.step(lr, model, grads);
-    mark();
-    (model, seconds, value)
 }
 
 /// The median (the mean of the middle two for an even count, as Python's `statistics.median`).

@@ -112,13 +112,17 @@ impl LatentFusion {
             let [_, _, c, h, w] = x.dims();
             x.reshape([b * v, c, h, w])
         };
-        let z = self.pixel_encoder.forward(views(color), views(mask), depth.map(views)); // [B·V, C, S', S']
-        let z = self.unproject.forward(z); // [B·V, C', D, S', S']
-        let z = self.camera_encoder.forward(z); // [B·V, C_cam, N, N, N] (camera frustum)
-        let z = camera_to_object(z, cameras, self.voxels); // [B·V, C_cam, N, N, N] (object frame)
-        let z = self.object_encoder.forward(z); // [B·V, C, N, N, N]
-        let [_, c, d, h, w] = z.dims();
-        self.fusion.forward(z.reshape([b, v, c, d, h, w])) // [B, C, N, N, N]
+        let z = stage!("g_pix", self.pixel_encoder.forward(views(color), views(mask), depth.map(views))); // [B·V, C, S', S']
+        let z = stage!("p_up+g_cam", {
+            let z = self.unproject.forward(z); // [B·V, C', D, S', S']
+            self.camera_encoder.forward(z) // [B·V, C_cam, N, N, N] (camera frustum)
+        });
+        let z = stage!("T_c->o", camera_to_object(z, cameras, self.voxels)); // [B·V, C_cam, N, N, N] (object frame)
+        stage!("g_obj+fusion", {
+            let z = self.object_encoder.forward(z); // [B·V, C, N, N, N]
+            let [_, c, d, h, w] = z.dims();
+            self.fusion.forward(z.reshape([b, v, c, d, h, w])) // [B, C, N, N, N]
+        })
     }
 
     /// Rendering: depth, mask logits and Φ′ of `views_per_object` output views of each latent object.
@@ -128,16 +132,20 @@ impl LatentFusion {
     /// - `cameras`: B·V cameras, object-major (V = `views_per_object`)
     /// - output: [`RenderOutput`] with `[B·V, 1, S, S]` depth and mask logits, `[B·V, C′, N, N]` Φ′
     pub fn render(&self, latent: Tensor<5>, cameras: &CameraBatch, views_per_object: usize) -> RenderOutput {
-        let z = self.object_decoder.forward(latent); // [B, C_obj, N, N, N], once per object
+        let z = stage!("h_obj", self.object_decoder.forward(latent)); // [B, C_obj, N, N, N], once per object
         let [b, c, d, h, w] = z.dims();
         let v = views_per_object;
-        let z = z.unsqueeze_dim::<6>(1).expand([b, v, c, d, h, w]).reshape([b * v, c, d, h, w]); // [B·V, C_obj, N³]
-        let z = object_to_camera(z, cameras, [self.render_depth, h, w]); // [B·V, C_obj, D_r, N, N] (camera frustum)
-        let z = self.camera_decoder.forward(z); // [B·V, C_cam, N, N, N]
-        let latent_2d = self.project.forward(z); // [B·V, C′, N, N]
-        let y = self.pixel_decoder.forward(latent_2d.clone()); // [B·V, C_pix, S, S]
-        let (depth, mask_logits) = self.heads.forward(y);
-        RenderOutput { depth, mask_logits, latent_2d }
+        let z = stage!("T_o->c", {
+            let z = z.unsqueeze_dim::<6>(1).expand([b, v, c, d, h, w]).reshape([b * v, c, d, h, w]); // [B·V, C_obj, N³]
+            object_to_camera(z, cameras, [self.render_depth, h, w]) // [B·V, C_obj, D_r, N, N] (camera frustum)
+        });
+        let z = stage!("h_cam", self.camera_decoder.forward(z)); // [B·V, C_cam, N, N, N]
+        stage!("p_down+h_pix+heads", {
+            let latent_2d = self.project.forward(z); // [B·V, C′, N, N]
+            let y = self.pixel_decoder.forward(latent_2d.clone()); // [B·V, C_pix, S, S]
+            let (depth, mask_logits) = self.heads.forward(y);
+            RenderOutput { depth, mask_logits, latent_2d }
+        })
     }
 }
 

@@ -2,7 +2,17 @@
 //! on the Flex CPU backend (`cuda` feature for GPUs).
 //!
 //! Pipeline: shard → batch (data) → network (modeling → fusion → rendering) → losses → checkpoint.
-#![forbid(unsafe_code)]
+// `unsafe` only in ops::gemm (the call into the gemm crate).
+#![deny(unsafe_code)]
+
+/// Evaluates `$body` inside a debug span `$name` of target `latentfusion::stage`: the stages of a
+/// training step, which the train-step bench times (docs/performance.md).
+macro_rules! stage {
+    ($name:literal, $body:expr) => {{
+        let _stage = tracing::debug_span!(target: "latentfusion::stage", $name).entered();
+        $body
+    }};
+}
 
 pub mod blocks;
 pub mod config;

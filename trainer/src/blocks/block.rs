@@ -3,9 +3,9 @@
 //! conv3 → LReLU(0.2) → PixelNorm → optional ×2 / ×0.5 resampling, and a plain stack of 3-D blocks.
 //! A [`BlockStyle`] can drop the second stage and/or the PixelNorms (not in the original).
 
+use crate::ops::leaky_relu;
 use burn::config::Config;
 use burn::module::Module;
-use burn::tensor::activation::leaky_relu;
 use burn::tensor::{Device, Tensor};
 
 use super::equalized::{EqualizedConv2d, EqualizedConv2dConfig, EqualizedConv3d, EqualizedConv3dConfig};

@@ -9,9 +9,9 @@
 
 use burn::config::Config;
 use burn::module::{Initializer, Module, Param};
-use burn::tensor::module::{conv2d, conv3d};
-use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor};
+
+use crate::ops::{conv2d_same, conv3d_same};
 
 /// Generates an equalized convolution of one spatial rank: its config, module, `init` and `forward`.
 macro_rules! equalized_conv {
@@ -74,9 +74,7 @@ macro_rules! equalized_conv {
             /// - `x`: `[N, C_in, …spatial]`
             /// - output: `[N, C_out, …spatial]` (same spatial size: stride 1, padding k / 2)
             pub fn forward(&self, x: Tensor<$rank>) -> Tensor<$rank> {
-                let weight = self.weight.val().mul_scalar(self.scale);
-                let options = ConvOptions::new([1; $dims], [self.padding; $dims], [1; $dims], 1);
-                $conv(x, weight, Some(self.bias.val()), options)
+                $conv(x, self.weight.val().mul_scalar(self.scale), self.bias.val())
             }
         }
     };
@@ -84,11 +82,11 @@ macro_rules! equalized_conv {
 
 equalized_conv!(
     /// Equalized 2-D convolution (original `EqualizedConv2d`).
-    EqualizedConv2d, EqualizedConv2dConfig, conv2d, rank 4, spatial 2
+    EqualizedConv2d, EqualizedConv2dConfig, conv2d_same, rank 4, spatial 2
 );
 equalized_conv!(
     /// Equalized 3-D convolution (original `EqualizedConv3d`).
-    EqualizedConv3d, EqualizedConv3dConfig, conv3d, rank 5, spatial 3
+    EqualizedConv3d, EqualizedConv3dConfig, conv3d_same, rank 5, spatial 3
 );
 
 #[cfg(test)]

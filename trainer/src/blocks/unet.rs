@@ -4,9 +4,9 @@
 //! resolution), optional 1×1 output conv without activation. The original U-Nets are deliberately
 //! asymmetric (g_pix: 6 downs, 2–3 ups; h_pix: 2–3 downs, 6 ups).
 
+use crate::ops::leaky_relu;
 use burn::config::Config;
 use burn::module::Module;
-use burn::tensor::activation::leaky_relu;
 use burn::tensor::{Device, Tensor};
 
 use super::block::{Block2d, Block2dConfig, LRELU_SLOPE};

@@ -2,9 +2,9 @@
 //! `latentfusion/modules/geometry.py: FactorProjection2d3d`): a 1×1 conv to C'·D channels, LReLU,
 //! PixelNorm over all C'·D channels, then the channels are factored into C' features × D depths.
 
+use crate::ops::leaky_relu;
 use burn::config::Config;
 use burn::module::Module;
-use burn::tensor::activation::leaky_relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::blocks::{EqualizedConv2d, EqualizedConv2dConfig, LRELU_SLOPE, pixel_norm};

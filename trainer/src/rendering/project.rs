@@ -3,9 +3,9 @@
 //! volume are flattened into C·D channels, then a 1×1 conv, LReLU and PixelNorm. Its output Φ′ is
 //! also the feature of the latent loss.
 
+use crate::ops::leaky_relu;
 use burn::config::Config;
 use burn::module::Module;
-use burn::tensor::activation::leaky_relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::blocks::{EqualizedConv2d, EqualizedConv2dConfig, LRELU_SLOPE, pixel_norm};

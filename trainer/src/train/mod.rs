@@ -24,6 +24,8 @@ mod optim;
 mod parallel;
 mod plot;
 mod run;
+#[cfg(all(test, feature = "vulkan"))]
+mod vulkan;
 
 use std::path::PathBuf;
 
@@ -105,6 +107,17 @@ pub enum TrainError {
     Group {
         /// What is wrong.
         reason: String,
+    },
+    /// The machine has fewer GPUs than the workers need (`--workers`, after the processes
+    /// before this one on the machine).
+    #[error("the workers need {kind} devices {wanted:?}, but this machine has {found} {kind} device(s)")]
+    Devices {
+        /// The GPU runtime: "CUDA" or "Vulkan".
+        kind: &'static str,
+        /// The device indices asked for.
+        wanted: std::ops::Range<usize>,
+        /// How many devices the machine has.
+        found: usize,
     },
     /// The safetensors export failed.
     #[error("export {path}: {reason}")]

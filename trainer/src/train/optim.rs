@@ -3,18 +3,16 @@
 //! `clip_grad_norm_` (Burn's `GradientClipping::Norm` clips each tensor on its own).
 
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::Tensor;
 
 use super::config::TrainConfig;
+use crate::ops::FusedAdam;
 
-/// Adam as configured (no weight decay; clipping is done by [`clip_global_norm`]).
+/// Adam as configured (no weight decay; clipping is done by [`clip_global_norm`]): Burn's Adam,
+/// fused into one pass per parameter on the Flex device ([`FusedAdam`]).
 pub fn adam(config: &TrainConfig) -> ModuleOptimizer {
-    AdamConfig::new()
-        .with_beta_1(config.betas[0] as f32)
-        .with_beta_2(config.betas[1] as f32)
-        .with_epsilon(config.epsilon as f32)
-        .init()
+    ModuleOptimizer::from(FusedAdam::new([config.betas[0] as f32, config.betas[1] as f32], config.epsilon as f32))
 }
 
 /// `‖g‖₂` over every parameter gradient of `module` in `grads` (as one vector).

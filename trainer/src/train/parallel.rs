@@ -1,14 +1,15 @@
 //! Data-parallel gradients (docs/scaling.md): the global batch of a step is cut into
 //! `accumulation` sequential groups, each group into one share per worker; every worker computes
 //! its share's gradients on its own device (threads sharing the CPU device, one per GPU with
-//! `cuda`), each share's loss is pre-scaled by its share of the objects, and the gradients are
-//! summed (Burn's `GradientsAccumulator` sums) on the main device, in share order. The sum is the
-//! full-batch gradient, because every loss term is a mean over equally sized views.
+//! `cuda` or `vulkan`), each share's loss is pre-scaled by its share of the objects, and the
+//! gradients are summed (Burn's `GradientsAccumulator` sums) on the main device, in share order.
+//! The sum is the full-batch gradient, because every loss term is a mean over equally sized views.
 
 use burn::module::Module;
 use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::tensor::{Device, Tensor};
 
+use super::TrainError;
 use super::config::LossConfig;
 use super::losses::{ViewLosses, view_losses};
 use crate::data::{Batch, BatchTensors, ViewArrays, ViewTensors};
@@ -59,13 +60,38 @@ impl LossTerms {
 }
 
 /// The devices of `workers` data-parallel workers: the Flex CPU device W times, or with the
-/// `cuda` feature GPUs `first..first + W` (a process's GPUs on its machine).
-pub fn worker_devices(workers: usize, first: usize) -> Vec<Device> {
-    #[cfg(feature = "cuda")]
-    let device = |i: usize| Device::cuda(i);
-    #[cfg(not(feature = "cuda"))]
-    let device = |_: usize| Device::flex();
-    (first..first + workers.max(1)).map(device).collect()
+/// `cuda` feature GPUs `first..first + W` (a process's GPUs on its machine), or with `vulkan`
+/// Vulkan devices `first..first + W` in Burn's order (discrete, integrated, virtual GPUs); a
+/// CPU driver (Mesa's lavapipe) counts only on a machine without a Vulkan GPU.
+///
+/// # Errors
+/// [`TrainError::Devices`] when the machine has fewer GPUs than `first + W`.
+pub fn worker_devices(workers: usize, first: usize) -> Result<Vec<Device>, TrainError> {
+    let wanted = first..first + workers.max(1);
+    #[cfg(any(feature = "cuda", feature = "vulkan"))]
+    {
+        let (kind, found) = gpus();
+        let count = found.len();
+        found.get(wanted.clone()).map(<[Device]>::to_vec).ok_or(TrainError::Devices { kind, wanted, found: count })
+    }
+    #[cfg(not(any(feature = "cuda", feature = "vulkan")))]
+    Ok(wanted.map(|_| Device::flex()).collect())
+}
+
+/// The GPU runtime's name and its devices on this machine, in index order.
+#[cfg(feature = "cuda")]
+fn gpus() -> (&'static str, Vec<Device>) {
+    let count = Device::enumerate(burn::tensor::DeviceType::Cuda).len();
+    ("CUDA", (0..count).map(Device::cuda).collect())
+}
+
+/// The GPU runtime's name and its devices on this machine: the Vulkan GPUs, else the CPU drivers.
+#[cfg(all(feature = "vulkan", not(feature = "cuda")))]
+fn gpus() -> (&'static str, Vec<Device>) {
+    let all = Device::enumerate(burn::tensor::DeviceType::Vulkan);
+    let cpu = Device::vulkan(burn::tensor::DeviceKind::Cpu);
+    let gpus: Vec<Device> = all.iter().filter(|d| **d != cpu).cloned().collect();
+    ("Vulkan", if gpus.is_empty() { all.to_vec() } else { gpus })
 }
 
 /// Objects `range` of a view set.
@@ -146,7 +172,7 @@ pub fn forward_losses(
     let loss = &objective.loss;
     let (target, input) = predict(model, &t, objective.input_depth, loss.input_views);
     let terms = |out: RenderOutput, views: ViewTensors| {
-        view_losses(out.depth, out.mask_logits, flat(views.depth), flat(views.mask), loss, step)
+        stage!("loss", view_losses(out.depth, out.mask_logits, flat(views.depth), flat(views.mask), loss, step))
     };
     (terms(target, t.target), input.map(|out| terms(out, t.input_clean)))
 }
@@ -175,7 +201,7 @@ fn share_gradients(
         input_depth: input.as_ref().map(|i| value(i.depth.clone())),
         input_mask: input.map(|i| value(i.mask)),
     };
-    (GradientsParams::from_grads(total.backward(), model), terms)
+    (stage!("backward", GradientsParams::from_grads(total.backward(), model)), terms)
 }
 
 /// The gradients of `batch` and its loss terms, computed over `devices` (autodiff devices; the

@@ -2,19 +2,30 @@
 //! padding_mode="border", align_corners=False)`), which Burn 0.22.1 lacks. LatentFusion uses it to resample
 //! object volumes between camera and object frames (paper §4.1–4.2, original `latentfusion/modules/geometry.py`:
 //! `CameraToObjectTransform`, `ObjectToCameraTransform`) and, in pose refinement, differentiates through the grid.
+//! On the Flex device it runs the kernel of [`kernel`] with its own backward; elsewhere the same arithmetic
+//! composed of differentiable Burn ops.
+mod kernel;
+
+use std::sync::Arc;
+
+use burn::backend::Flex;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
 use burn::tensor::{Int, Tensor};
+
+use super::flex::{AutodiffFlex, LoweredAll, flex_tensor, lift, lift_autodiff, lower, lower_all, values};
+use kernel::Taps;
 
 /// Samples `input` at the normalised points of `grid` with trilinear interpolation, border padding and
 /// `align_corners = false`, exactly as PyTorch's `F.grid_sample` on 5-D tensors.
 ///
 /// Grid point `(x, y, z)` in `[-1, 1]` addresses the volume's corners: `x` indexes W, `y` H and `z` D; the
-/// voxel coordinate is `ix = ((x + 1)·W − 1) / 2`, clamped to `[0, W − 1]` (border padding). Built from
-/// differentiable ops (one `select` on a channel-last table for all eight corners), so on an autodiff
-/// device gradients reach both `input` and `grid` (as in PyTorch, zero for the grid where the clamp is
-/// active).
-///
-/// Cost, measured once by hand (Flex, 2 shared cores, dev profile with Burn at opt-level 3): fwd+bwd for
-/// input `[4, 16, 16, 16, 16]` at a `[4, 16, 16, 16, 3]` grid, gradients to both, ≈ 10–20 ms.
+/// voxel coordinate is `ix = ((x + 1)·W − 1) / 2`, clamped to `[0, W − 1]` (border padding). On an
+/// autodiff device gradients reach both `input` and `grid` (as in PyTorch, zero for the grid where the
+/// clamp is active).
 ///
 /// # Shapes
 /// - `input`: `[N, C, D, H, W]`
@@ -24,6 +35,78 @@ pub fn grid_sample_3d(input: Tensor<5>, grid: Tensor<5>) -> Tensor<5> {
     let [n, c, d, h, w] = input.dims();
     let [gn, od, oh, ow, three] = grid.dims();
     assert!(gn == n && three == 3, "grid_sample_3d: grid {:?} does not fit input {:?}", grid.dims(), input.dims());
+    let shape = Shape { channels: c, volume: [d, h, w], output: [n, c, od, oh, ow], grid: grid.dims() };
+    match lower_all([lower(&input), lower(&grid)]) {
+        Some(LoweredAll::Plain([input, grid])) => {
+            let taps = Taps::new(&values(&grid), shape.volume, n);
+            lift(flex_tensor(taps.forward(&values(&input), c), &shape.output))
+        }
+        Some(LoweredAll::Autodiff([input, grid])) => lift_autodiff(sample_autodiff(input, grid, shape)),
+        None => composed(input, grid),
+    }
+}
+
+/// The shapes of one `grid_sample_3d`.
+#[derive(Clone, Debug)]
+struct Shape {
+    channels: usize,
+    volume: [usize; 3],
+    output: [usize; 5],
+    grid: [usize; 5],
+}
+
+/// The kernel's forward on autodiff tensors, recording [`SampleBackward`] with the taps.
+fn sample_autodiff(input: AutodiffFlex, grid: AutodiffFlex, shape: Shape) -> AutodiffFlex {
+    let taps = Taps::new(&values(grid.primitive()), shape.volume, shape.output[0]);
+    let out = flex_tensor(taps.forward(&values(input.primitive()), shape.channels), &shape.output);
+    match SampleBackward.prepare::<NoCheckpointing>([input.node(), grid.node()]).compute_bound().stateful() {
+        OpsKind::Tracked(prep) => {
+            // The grid gradient needs the input values; the input gradient only the taps.
+            let input = grid.is_tracked().then(|| input.primitive().clone());
+            prep.finish(SampleState { taps: Arc::new(taps), input, shape }, out)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(out),
+    }
+}
+
+/// What the backward of a `grid_sample_3d` keeps: the taps of the forward and, for the grid
+/// gradient, the input.
+#[derive(Clone, Debug)]
+struct SampleState {
+    taps: Arc<Taps>,
+    input: Option<FlexTensor>,
+    shape: Shape,
+}
+
+/// The backward of [`sample_autodiff`].
+#[derive(Debug)]
+struct SampleBackward;
+
+impl Backward<Flex, 2> for SampleBackward {
+    type State = SampleState;
+
+    fn backward(self, ops: Ops<SampleState, 2>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+        let [node_input, node_grid] = ops.parents;
+        let state = &ops.state;
+        let grad: FlexTensor = grads.consume::<Flex>(&ops.node);
+        let (grad, c) = (values(&grad), state.shape.channels);
+        if let Some(node) = node_input {
+            let [n, ..] = state.shape.output;
+            let [d, h, w] = state.shape.volume;
+            grads.register::<Flex>(node.id, flex_tensor(state.taps.input_grad(&grad, c), &[n, c, d, h, w]));
+        }
+        if let (Some(node), Some(input)) = (node_grid, &state.input) {
+            let grid_grad = state.taps.grid_grad(&values(input), &grad, c);
+            grads.register::<Flex>(node.id, flex_tensor(grid_grad, &state.shape.grid));
+        }
+    }
+}
+
+/// [`grid_sample_3d`] from differentiable Burn ops (one `select` on a channel-last table for all eight
+/// corners), for devices without the kernel.
+fn composed(input: Tensor<5>, grid: Tensor<5>) -> Tensor<5> {
+    let [n, c, d, h, w] = input.dims();
+    let [_, od, oh, ow, _] = grid.dims();
     let p = od * oh * ow;
     let grid = grid.reshape([n * p, 3]);
     let axis = |k: usize, size: usize| Axis::new(grid.clone().narrow(1, k, 1).reshape([n * p]), size);
@@ -185,5 +268,47 @@ mod tests {
         assert!(max_abs_diff(&grad_grid, &fd_grid) < 1e-3, "grid gradient");
         assert!(fd_grid.iter().any(|g| g.abs() > 0.1), "the grid gradient must not be trivially zero");
         assert!(fd_grid.contains(&0.0), "some points must sit in the clamped border region");
+    }
+
+    /// Forward, input gradient and grid gradient of `sample` for `sum(out · weights)`, on `device`.
+    fn sample_and_gradients(
+        sample: fn(Tensor<5>, Tensor<5>) -> Tensor<5>,
+        [input, grid, weights]: [&[f32]; 3],
+        shape: [usize; 5],
+        points: usize,
+    ) -> [Vec<f64>; 3] {
+        let device = Device::flex().autodiff();
+        let [n, c, ..] = shape;
+        let vol = tensor::<5>(input, shape, &device).require_grad();
+        let pts = tensor::<5>(grid, [n, points, 1, 1, 3], &device).require_grad();
+        let out = sample(vol.clone(), pts.clone());
+        let grads = (out.clone() * tensor::<5>(weights, [n, c, points, 1, 1], &device)).sum().backward();
+        [
+            to_vec(out),
+            to_vec(vol.grad(&grads).expect("volume gradient")),
+            to_vec(pts.grad(&grads).expect("grid gradient")),
+        ]
+    }
+
+    #[test]
+    fn the_flex_kernel_gives_the_composed_ops_values_and_gradients() {
+        let mut rng = rng(4, &[]);
+        let shape = [2, 5, 4, 6, 3];
+        let [n, c, d, h, w] = shape;
+        let points = 40;
+        let input = uniform(&mut rng, shape.iter().product(), -1.0, 1.0);
+        let grid = random_grid(&mut rng, n * points, [d, h, w], 0.0);
+        let weights = uniform(&mut rng, n * c * points, -1.0, 1.0);
+        let data = [&input[..], &grid[..], &weights[..]];
+        let [out, grad_vol, grad_grid] = sample_and_gradients(grid_sample_3d, data, shape, points);
+        let [want_out, want_vol, want_grid] = sample_and_gradients(composed, data, shape, points);
+        assert_eq!(out, want_out, "the same arithmetic in the same order");
+        assert_eq!(grad_vol, want_vol, "the same scatter order");
+        assert!(max_abs_diff(&grad_grid, &want_grid) < 1e-5, "grid gradient");
+        let plain = grid_sample_3d(
+            tensor(&input, shape, &Device::flex()),
+            tensor(&grid, [n, points, 1, 1, 3], &Device::flex()),
+        );
+        assert_eq!(to_vec(plain), want_out, "plain and autodiff devices agree");
     }
 }
