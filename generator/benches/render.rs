@@ -1,25 +1,33 @@
-//! Renderer benchmark: views/s and Mrays/s of full frames and zoom crops, on procedural objects and
-//! the ../shared/data meshes, side by side in one run with the original pipeline's rasteriser
-//! (pyrender on OSMesa) and Mitsuba 3 on the same mesh, resolution, poses and lights.
+//! Renderer benchmark: time per view of full frames and zoom crops, on procedural objects and the
+//! ../shared/data meshes, side by side in one run with the original pipeline's rasteriser (pyrender
+//! on OSMesa) and Mitsuba 3 on the same mesh, resolution, poses and lights; plus our CPU time per
+//! view, rays and hit pixels per CPU second (per core), the PNG encoding share, and the ray-traced
+//! primary visibility (the reference) beside the rasterised default.
 //!
 //! Run: `scripts/setup_peers.sh && cargo bench -p latentfusion-generator --bench render`
 //! (peers are skipped with a message when their Python environment is missing; set PEERS_PYTHON to
-//! another interpreter). Writes bench-out/render.json.
+//! another interpreter; RENDER_BENCH_ONLY=text keeps the cases whose name contains it and skips the
+//! pipeline). Writes bench-out/render.json.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+#[path = "render/peers.rs"]
+mod peers;
+
+use std::path::Path;
 use std::time::Instant;
 
 use glam::Vec3;
-use latentfusion_core::{Camera, Rigid, seed};
+use latentfusion_core::shard::{ViewPart, encode_view};
+use latentfusion_core::{Rigid, View, seed};
 use latentfusion_generator::config::{GenerateConfig, Mode};
 use latentfusion_generator::job::Job;
 use latentfusion_generator::mesh::{TriMesh, load_mesh};
 use latentfusion_generator::procedural::{Category, random_object};
-use latentfusion_generator::render::{Light, Material, Object, RenderSettings, render_counted};
+use latentfusion_generator::render::{Light, Material, Object, Primary, RenderSettings, render_with};
 use latentfusion_generator::scene::{sample_lights, sample_pose, view_camera};
 use latentfusion_generator::worker::Worker;
 use serde_json::{Value, json};
+
+use peers::{peer_times, print_peer_failures, run_peers};
 
 const VIEWS: usize = 6;
 const REPEATS: usize = 3;
@@ -45,30 +53,47 @@ fn main() {
         rayon::current_num_threads()
     );
     println!(
-        "{:<24} {:>7} {:>12} {:>10} {:>12} {:>10} {:>9}",
-        "case", "tris", "full s/view", "full Mr/s", "crop s/view", "crop Mr/s", "crop/full"
+        "ms: wall ms per view (median of {REPEATS} passes); CPU: CPU ms per view; Mr/s, Mpx/s: rays and hit pixels"
+    );
+    println!("per CPU second (per core); PNG: encoding ms per view (one thread) and its share of render + PNG;");
+    println!("traced: the ray-traced primary visibility's ms per view; peers: their ms per view / ours (full frames)");
+    println!(
+        "{:<22} {:>6} | {:>6} {:>6} {:>5} {:>5} {:>5} {:>4} | {:>6} | {:>5} {:>5} | {:>6} {:>5} | peers",
+        "case", "tris", "ms", "CPU", "Mr/s", "Mpx/s", "PNG", "%", "traced", "crop", "f/c", "crop-t", "f/c"
     );
     let mut report = Vec::new();
-    for case in &cases {
-        let full = time_rust(&cfg, case, Mode::Full);
-        let crop = time_rust(&cfg, case, Mode::Crop);
+    let only = std::env::var("RENDER_BENCH_ONLY").ok();
+    for case in cases.iter().filter(|c| only.as_ref().is_none_or(|o| c.name.contains(o.as_str()))) {
+        let full = time_case(&cfg, case, Mode::Full, Primary::Raster);
+        let traced = time_case(&cfg, case, Mode::Full, Primary::Trace);
+        let crop = time_case(&cfg, case, Mode::Crop, Primary::Raster);
+        let crop_traced = time_case(&cfg, case, Mode::Crop, Primary::Trace);
+        let peers = run_peers(&root, &out, &cfg, case);
+        let ratios: Vec<String> =
+            peer_times(&peers).iter().map(|(n, s)| format!("{n} {:.1} ms {:.1}x", s * 1e3, s / full.wall)).collect();
         println!(
-            "{:<24} {:>7} {:>12.4} {:>10.2} {:>12.4} {:>10.2} {:>8.1}x",
+            "{:<22} {:>6} | {:>6.2} {:>6.2} {:>5.1} {:>5.1} {:>5.2} {:>3.0}% | {:>6.2} | {:>5.2} {:>4.1}x | {:>6.2} {:>4.1}x | {}",
             case.name,
             case.mesh.triangles.len(),
-            full.0,
-            full.1,
-            crop.0,
-            crop.1,
-            full.0 / crop.0
+            full.wall * 1e3,
+            full.cpu * 1e3,
+            full.rays / full.cpu / 1e6,
+            full.hits / full.cpu / 1e6,
+            full.png * 1e3,
+            100.0 * full.png / (full.wall + full.png),
+            traced.wall * 1e3,
+            crop.wall * 1e3,
+            full.wall / crop.wall,
+            crop_traced.wall * 1e3,
+            traced.wall / crop_traced.wall,
+            ratios.join(", ")
         );
-        let peers = run_peers(&root, &out, &cfg, case);
-        report.push(json!({"case": case.name, "triangles": case.mesh.triangles.len(),
-            "full": {"s_per_view": full.0, "mrays_per_s": full.1}, "crop": {"s_per_view": crop.0, "mrays_per_s": crop.1},
-            "crop_speedup": full.0 / crop.0, "peers": peers}));
-        print_peer_ratios(&peers, full.0);
+        print_peer_failures(&peers);
+        report.push(json!({"case": case.name, "triangles": case.mesh.triangles.len(), "full": full.json(),
+            "full_traced": traced.json(), "crop": crop.json(), "crop_traced": crop_traced.json(),
+            "crop_speedup": full.wall / crop.wall, "peers": peers}));
     }
-    let pipeline = pipeline_throughput(&out);
+    let pipeline = if only.is_none() { pipeline_throughput(&out) } else { Value::Null };
     let path = out.join("render.json");
     let report = json!({"cases": report, "pipeline": pipeline});
     std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap()).expect("write report");
@@ -167,102 +192,87 @@ fn views(cfg: &GenerateConfig, i: u64) -> Vec<(Rigid, Vec<Light>)> {
         .collect()
 }
 
-/// Median seconds per view over REPEATS passes, and Mrays/s, of our renderer (BVH built once per object).
-fn time_rust(cfg: &GenerateConfig, case: &Case, mode: Mode) -> (f64, f64) {
+/// Our renderer on one case: per view.
+struct Timing {
+    /// Wall seconds (median pass).
+    wall: f64,
+    /// CPU seconds, all threads (wall x threads where the OS does not say).
+    cpu: f64,
+    /// Rays: camera samples, rasterised or traced, and shadow rays.
+    rays: f64,
+    /// Pixels that see the object.
+    hits: f64,
+    /// Seconds to PNG-encode the view (one thread).
+    png: f64,
+    /// Encoded bytes (colour, depth, mask, camera).
+    bytes: f64,
+}
+
+impl Timing {
+    fn json(&self) -> Value {
+        json!({"s_per_view": self.wall, "cpu_s_per_view": self.cpu, "rays_per_view": self.rays,
+            "hit_pixels_per_view": self.hits, "mrays_per_cpu_s": self.rays / self.cpu / 1e6,
+            "png_s_per_view": self.png, "png_bytes_per_view": self.bytes})
+    }
+}
+
+/// CPU seconds used by all threads of this process so far (Linux schedstat, nanoseconds), if known.
+fn cpu_seconds() -> Option<f64> {
+    let tasks = std::fs::read_dir("/proc/self/task").ok()?;
+    let ns = tasks.filter_map(|t| {
+        let text = std::fs::read_to_string(t.ok()?.path().join("schedstat")).ok()?;
+        text.split_whitespace().next()?.parse::<u64>().ok()
+    });
+    Some(ns.sum::<u64>() as f64 * 1e-9)
+}
+
+/// REPEATS passes over the case's views (BVH built once per object), then PNG encoding of the last
+/// pass's views.
+fn time_case(cfg: &GenerateConfig, case: &Case, mode: Mode, primary: Primary) -> Timing {
     let cfg = GenerateConfig { mode, crop_size: 128, ..cfg.clone() };
     let object = Object::new(case.mesh.clone(), vec![Material::plain(Vec3::splat(0.8))]);
     let settings = RenderSettings::default();
-    let mut passes = Vec::new();
-    let mut rays = 0;
+    let (mut passes, mut rays, mut views) = (Vec::new(), 0, Vec::<View>::new());
+    let cpu0 = cpu_seconds();
     for _ in 0..REPEATS {
         let start = Instant::now();
-        rays = 0;
+        (rays, views) = (0, Vec::new());
         for (v, (pose, lights)) in case.views.iter().enumerate() {
-            let camera = view_camera(&cfg, *pose);
-            rays += render_counted(&object, &camera, lights, &settings, v as u64).1;
+            let (view, n) = render_with(&object, &view_camera(&cfg, *pose), lights, &settings, v as u64, primary);
+            rays += n;
+            views.push(view);
         }
         passes.push(start.elapsed().as_secs_f64());
     }
-    passes.sort_by(f64::total_cmp);
-    let pass = passes[REPEATS / 2];
-    (pass / VIEWS as f64, rays as f64 / pass / 1e6)
-}
-
-/// The peers' Python, if set up (scripts/setup_peers.sh).
-fn peers_python(root: &Path) -> Option<PathBuf> {
-    let p = std::env::var_os("PEERS_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".venv-peers/bin/python"));
-    p.exists().then_some(p)
-}
-
-/// Writes the case as a scene JSON (normalised mesh as OBJ) and runs scripts/bench_peers.py on it.
-fn run_peers(root: &Path, out: &Path, cfg: &GenerateConfig, case: &Case) -> Value {
-    let Some(python) = peers_python(root) else {
-        return json!({"skipped": "no peer environment: run scripts/setup_peers.sh"});
+    let n = (REPEATS * VIEWS) as f64;
+    let cpu = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => (b - a) / n,
+        _ => passes.iter().sum::<f64>() * rayon::current_num_threads() as f64 / n,
     };
-    let stem = case.name.replace([' ', '/', '.'], "_");
-    let mesh_path = out.join(format!("{stem}.obj"));
-    std::fs::write(&mesh_path, obj_text(&case.mesh)).expect("write mesh");
-    let k = cfg.camera.intrinsics();
-    let views: Vec<Value> = case
-        .views
-        .iter()
-        .map(|(pose, lights)| {
-            let cam = Camera::new(k, *pose).to_json(None, None);
-            let lights: Vec<Value> = lights
-                .iter()
-                .filter_map(|l| match l {
-                    Light::Point { position, intensity } => {
-                        let i = intensity.iter().cloned().fold(0.0, f32::max);
-                        Some(json!({"position": position, "color": intensity.map(|c| c / i), "intensity": i}))
-                    }
-                    Light::Ambient { .. } => None,
-                })
-                .collect();
-            json!({"R": cam.r, "t": cam.t, "lights": lights, "ambient": cfg.ambient})
-        })
-        .collect();
-    let scene = json!({"mesh": mesh_path, "width": k.width, "height": k.height, "K": k.k(), "views": views,
-        "base_color": [0.8, 0.8, 0.8], "roughness_alpha": 0.3, "metalness": 0.0, "spp": 1});
-    let scene_path = out.join(format!("{stem}.scene.json"));
-    let result_path = out.join(format!("{stem}.peers.json"));
-    std::fs::write(&scene_path, scene.to_string()).expect("write scene");
-    let status = Command::new(python)
-        .arg(root.join("scripts/bench_peers.py"))
-        .arg("--scene")
-        .arg(&scene_path)
-        .arg("--repeats")
-        .arg(REPEATS.to_string())
-        .arg("--out")
-        .arg(&result_path)
-        .status();
-    match status {
-        Ok(s) if s.success() => {
-            serde_json::from_str(&std::fs::read_to_string(&result_path).unwrap_or_default()).unwrap_or(Value::Null)
-        }
-        other => json!({"skipped": format!("bench_peers.py failed: {other:?}")}),
-    }
-}
-
-fn print_peer_ratios(peers: &Value, ours: f64) {
-    let Some(map) = peers.as_object() else { return };
-    for (name, r) in map {
-        match r["s_per_view"].as_f64() {
-            Some(s) if r["ok"] == true => {
-                println!("    {name:<16} {s:>8.4} s/view  -> ours full frame {:.1}x faster", s / ours)
-            }
-            _ => println!("    {name:<16} {}", r.get("error").or(r.get("skipped")).unwrap_or(r)),
+    passes.sort_by(f64::total_cmp);
+    let full = cfg.camera.intrinsics();
+    let start = Instant::now();
+    let encoded: Vec<_> = views.iter().map(|v| encode_view(v, (mode == Mode::Crop).then_some(&full))).collect();
+    let png = start.elapsed().as_secs_f64() / VIEWS as f64;
+    if let Ok(dir) = std::env::var("DUMP") {
+        for (i, v) in views.iter().enumerate() {
+            let stem = format!("{dir}/{}-{mode:?}-{i}", case.name.replace(['/', ' ', '.'], "_"));
+            std::fs::write(format!("{stem}.rgb"), v.color.as_raw()).unwrap();
+            std::fs::write(format!("{stem}.mask"), v.mask.as_raw()).unwrap();
+            let d: Vec<u8> = v.depth.as_raw().iter().flat_map(|d| d.to_le_bytes()).collect();
+            std::fs::write(format!("{stem}.depth"), d).unwrap();
+            std::fs::write(format!("{stem}.size"), format!("{} {}", v.color.width(), v.color.height())).unwrap();
         }
     }
-}
-
-/// Positions and faces as OBJ text.
-fn obj_text(mesh: &TriMesh) -> String {
-    let mut s = String::new();
-    for p in &mesh.positions {
-        s += &format!("v {} {} {}\n", p.x, p.y, p.z);
+    let bytes: usize = encoded.iter().flatten().flat_map(|e| ViewPart::ALL.map(|p| e.bytes(p).len())).sum();
+    let hits: usize = views.iter().map(|v| v.mask.as_raw().iter().filter(|m| **m > 0).count()).sum();
+    let per_view = |x: f64| x / VIEWS as f64;
+    Timing {
+        wall: per_view(passes[REPEATS / 2]),
+        cpu,
+        rays: per_view(rays as f64),
+        hits: per_view(hits as f64),
+        png,
+        bytes: per_view(bytes as f64),
     }
-    for t in &mesh.triangles {
-        s += &format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1);
-    }
-    s
 }

@@ -75,12 +75,6 @@ impl Accel {
         &self.bvh.nodes
     }
 
-    /// Whether `ray` meets the box of `node` before tmax (the box step of [`Accel::occluded_ray`]).
-    #[inline]
-    pub fn meets_box(&self, node: &Bvh2Node, ray: &Ray) -> bool {
-        node.aabb().intersect_ray(ray) < ray.tmax
-    }
-
     /// Whether `ray` hits one of the triangles of leaf `node` before tmax (the leaf step of
     /// [`Accel::occluded_ray`]).
     #[inline]

@@ -3,9 +3,9 @@
 //! light through the box of their origins' central projections, cut at the farthest origin's depth,
 //! so a node is visited once per packet and culled when its box lies outside one of the pyramid's six
 //! planes (Reshetov et al. 2005, "Multi-Level Ray Tracing Algorithm": frustum culling of a beam);
-//! within it each still-unblocked ray takes the box test its own traversal would, down to the
-//! leaves and the ray tracer's own triangle test (obvhs `RtTriangle::intersect`), and a ray is done
-//! at its first hit.
+//! within it each still-unblocked ray takes the box test its own traversal would (four rays at a
+//! time in SIMD lanes), down to the leaves and the ray tracer's own triangle test (obvhs
+//! `RtTriangle::intersect`), and a ray is done at its first hit.
 //!
 //! A ray tests exactly the boxes and triangles of its own traversal (the pyramid holds every segment,
 //! its planes widened by a margin far above rounding, so it culls no box a ray meets), so the answer
@@ -75,6 +75,53 @@ impl Pyramid {
     }
 }
 
+/// A packet's rays in SIMD lanes of four (lane k of group g is ray 4g + k; missing rays repeat ray
+/// 0): origins, inverse directions and tmax, component by component.
+struct Lanes {
+    origin: [[Vec4; 3]; PACKET / 4],
+    inv_direction: [[Vec4; 3]; PACKET / 4],
+    tmax: [Vec4; PACKET / 4],
+    groups: usize,
+}
+
+impl Lanes {
+    fn new(rays: &[Ray]) -> Lanes {
+        let ray = |g: usize, k: usize| rays.get(4 * g + k).unwrap_or(&rays[0]);
+        let lanes = |g: usize, f: &dyn Fn(&Ray) -> f32| Vec4::from_array(std::array::from_fn(|k| f(ray(g, k))));
+        let xyz = |g: usize, f: &dyn Fn(&Ray) -> Vec3A| std::array::from_fn(|c| lanes(g, &|r| f(r)[c]));
+        Lanes {
+            origin: std::array::from_fn(|g| xyz(g, &|r| r.origin)),
+            inv_direction: std::array::from_fn(|g| xyz(g, &|r| r.inv_direction)),
+            tmax: std::array::from_fn(|g| lanes(g, &|r| r.tmax)),
+            groups: rays.len().div_ceil(4),
+        }
+    }
+
+    /// The rays of `open` that meet the box of `node` before their tmax: obvhs `Aabb::intersect_ray`
+    /// (the box step of [`Accel::occluded_ray`]) four rays at a time, with the same operations on
+    /// each lane, so the same answer.
+    #[inline]
+    fn meet(&self, node: &Bvh2Node, open: u64) -> u64 {
+        let bounds = node.aabb();
+        let (lo, hi) = (bounds.min.to_array().map(Vec4::splat), bounds.max.to_array().map(Vec4::splat));
+        let mut met = 0;
+        for g in 0..self.groups {
+            let want = (open >> (4 * g)) & 0xf;
+            if want == 0 {
+                continue;
+            }
+            let (o, inv) = (&self.origin[g], &self.inv_direction[g]);
+            let t = |c: usize| ((lo[c] - o[c]) * inv[c], (hi[c] - o[c]) * inv[c]);
+            let ((x1, x2), (y1, y2), (z1, z2)) = (t(0), t(1), t(2));
+            let near = x1.min(x2).max(y1.min(y2)).max(z1.min(z2));
+            let far = x1.max(x2).min(y1.max(y2)).min(z1.max(z2));
+            let hit = far.cmpge(near) & far.cmpge(Vec4::ZERO) & near.cmplt(self.tmax[g]);
+            met |= (u64::from(hit.bitmask()) & want) << (4 * g);
+        }
+        met
+    }
+}
+
 /// Bit mask of the rays (bit i for `rays[i]`, at most [`PACKET`] of them) that something blocks,
 /// every ray running towards `light` with t in (tmin, tmax). `stack` is scratch space.
 pub fn occluded_packet(accel: &Accel, light: Vec3, rays: &[Ray], stack: &mut Vec<(u32, u64)>) -> u64 {
@@ -83,7 +130,7 @@ pub fn occluded_packet(accel: &Accel, light: Vec3, rays: &[Ray], stack: &mut Vec
     let Some(pyramid) = Pyramid::new(light, rays) else {
         return (0..rays.len()).filter(|&i| accel.occluded_ray(&rays[i])).fold(0, |m, i| m | 1 << i);
     };
-    let nodes = accel.nodes();
+    let (nodes, lanes) = (accel.nodes(), Lanes::new(rays));
     let mut blocked = 0u64;
     stack.clear();
     if !nodes.is_empty() {
@@ -96,7 +143,7 @@ pub fn occluded_packet(accel: &Accel, light: Vec3, rays: &[Ray], stack: &mut Vec
         if !pyramid.meets(node) {
             continue;
         }
-        let open = bits(open & !blocked).filter(|&r| accel.meets_box(node, &rays[r])).fold(0u64, |m, r| m | 1 << r);
+        let open = lanes.meet(node, open & !blocked);
         if open == 0 {
             continue;
         }
