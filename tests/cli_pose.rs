@@ -1,6 +1,7 @@
 //! End-to-end tests of the pose commands as the README runs them: `register` an object of full-frame
-//! shards with a briefly trained smoke network, `estimate` its pose in one of its views, `evaluate`
-//! the shards, and `metrics` of a BOP results file against a tiny BOP dataset written here.
+//! shards with a briefly trained smoke network, render it at a query camera (`novel-view`),
+//! `estimate` its pose in one of its views, `evaluate` the shards, and `metrics` of a BOP results
+//! file against a tiny BOP dataset written here.
 
 use std::path::{Path, PathBuf};
 
@@ -59,6 +60,31 @@ fn register_estimate_and_evaluate_on_shards() {
     register.args(["register", "--views"]).arg(&data).args(["--object", &key, "--ref-views", "4", "--out"]);
     let text = ok(register.arg(&latent).arg("--checkpoint").arg(&run).output().unwrap());
     assert!(text.contains("4 of 8 views"), "{text}");
+
+    // novel-view at the query's camera: the network's depth there, coloured from the references.
+    let novel = tmp.path().join("novel");
+    let mut novel_view = bin();
+    novel_view.args(["novel-view", "--object"]).arg(&latent).arg("--checkpoint").arg(&run);
+    novel_view.arg("--camera").arg(tmp.path().join("camera.json")).arg("--out").arg(&novel);
+    let text = ok(novel_view.output().unwrap());
+    assert!(text.contains("coloured from the references"), "{text}");
+    let depth = image::open(novel.join("depth.png")).unwrap();
+    assert!(matches!(depth, image::DynamicImage::ImageLuma16(_)) && depth.width() == 640, "16-bit full frame");
+    let mask = image::open(novel.join("mask.png")).unwrap().to_luma8();
+    assert!(mask.pixels().any(|p| p.0[0] == 255) && mask.pixels().all(|p| p.0[0] == 0 || p.0[0] == 255));
+    for file in ["color.png", "camera.json", "side_by_side.png"] {
+        assert!(novel.join(file).is_file(), "{file}");
+    }
+    // A camera that has the object behind it names the field.
+    let mut behind: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("camera.json")).unwrap()).unwrap();
+    behind["t"][2] = serde_json::json!(-1.0);
+    let behind_path = tmp.path().join("behind.json");
+    std::fs::write(&behind_path, behind.to_string()).unwrap();
+    let mut bad = bin();
+    bad.args(["novel-view", "--object"]).arg(&latent).arg("--checkpoint").arg(&run).arg("--camera");
+    let stderr = failure(bad.arg(&behind_path).arg("--out").arg(tmp.path().join("novel2")));
+    assert!(stderr.contains("behind.json") && stderr.contains("field `t`"), "{stderr}");
 
     let pose = tmp.path().join("pose.json");
     let mut estimate = bin();

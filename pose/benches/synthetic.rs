@@ -95,9 +95,12 @@ fn main() {
         let positions: Vec<_> = frames.iter().map(|f| f.camera.camera_from_object.inverse().translation).collect();
         let refs = farthest_point_sampling(&positions, config.ref_views);
         let views: Vec<_> = refs.iter().map(|&i| dataset.load(&frames[i]).expect("view")).collect();
-        let latent =
+        let mut latent =
             LatentObject::build(&loaded.model, &loaded.config, &views, views.len(), 1.0, &device).expect("latent");
         let renderer = NetworkRenderer::new(loaded.model.clone(), &loaded.config, &latent, &device).expect("renderer");
+        if config.coarse.template_bank && !args.skip_coarse {
+            latent.render_bank(&renderer, latentfusion_pose::coarse::bank::DEFAULT_VIEWS);
+        }
         let targets: Vec<_> = (0..frames.len()).filter(|i| !refs.contains(i)).collect();
         let name = obj_id.to_string();
         let symmetries = [(glam::DMat3::IDENTITY, glam::DVec3::ZERO)];
@@ -115,11 +118,11 @@ fn main() {
             let initial = perturb(&gt, &mut rng);
             initial_frames.push(FrameErrors::new(&object, &frame.camera.intrinsics, &gt, &initial));
             if !args.skip_refine {
-                let found = refine_from(&renderer, &query, &[initial], &config).expect("refine");
+                let found = refine_from(&renderer, &latent, &query, &[initial], &config).expect("refine");
                 record(found, &mut refine_frames, &mut refine_s);
             }
             if !args.skip_coarse {
-                record(estimate(&renderer, &query, &config).expect("estimate"), &mut full_frames, &mut full_s);
+                record(estimate(&renderer, &latent, &query, &config).expect("estimate"), &mut full_frames, &mut full_s);
             }
             eprintln!("object {obj_id} pair {pair} done");
         }

@@ -8,6 +8,7 @@ use latentfusion_core::config_file::{ConfigFile, ConfigReadError, Unread};
 use serde::{Deserialize, Serialize};
 
 use crate::coarse::CoarseConfig;
+use crate::ibr::IbrSettings;
 use crate::refine::RefineConfig;
 
 /// How a pose is searched for.
@@ -20,12 +21,20 @@ pub struct PoseConfig {
     pub coarse: CoarseConfig,
     /// The fine stage; `num_iters = 0` skips it.
     pub refine: RefineConfig,
+    /// The reprojection of the reference views' colour (the stages' `weights.color`).
+    pub ibr: IbrSettings,
 }
 
 impl Default for PoseConfig {
-    /// The LINEMOD recipe without its upright/hemisphere priors: `cross_entropy_quick` then `adam_slow`.
+    /// This port's search from scratch (docs/pose.md): the template bank with colour and flips, then
+    /// `adam_color`, 8 reference views.
     fn default() -> Self {
-        PoseConfig { ref_views: 8, coarse: CoarseConfig::quick(), refine: RefineConfig::adam_slow() }
+        PoseConfig {
+            ref_views: 8,
+            coarse: CoarseConfig::bank(),
+            refine: RefineConfig::adam_color(),
+            ibr: IbrSettings::default(),
+        }
     }
 }
 
@@ -71,6 +80,7 @@ impl PoseConfig {
             return Err("ref_views: at least 1".into());
         }
         self.coarse.validate().map_err(|e| e.to_string())?;
+        self.ibr.validate()?;
         self.refine.validate().map_err(|e| e.to_string())
     }
 }

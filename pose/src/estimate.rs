@@ -1,15 +1,19 @@
-//! One query, end to end (paper §4): initial translation → coarse cross-entropy search → gradient
-//! refinement of its ranking → the best pose, in object units.
+//! One query, end to end (paper §4): initial translation → coarse search (the cross-entropy method,
+//! or this port's template bank with flips) → gradient refinement of its ranking → the best pose, in
+//! object units.
 
 use std::time::Instant;
 
 use latentfusion_core::Rigid;
 
-use crate::coarse::{Candidate, CoarseError, coarse_search_with, initial_translation, scoring_frame};
+use crate::coarse::{Candidate, CoarseError, TemplateBank, coarse_search_with, initial_translation, scoring_frame};
 use crate::config::PoseConfig;
-use crate::latent::{LatentLoss, NetworkRenderer};
+use crate::frame::ScoringFrame;
+use crate::ibr::term::ColorTerm;
+use crate::latent::{LatentLoss, LatentObject, NetworkRenderer};
+use crate::losses::LossWeights;
 use crate::query::Query;
-use crate::refine::{CandidateLoss, refine, refine_with};
+use crate::refine::{CandidateLoss, Terms, refine_with};
 use crate::renderer::PoseRenderer;
 
 /// Why no pose came out.
@@ -45,41 +49,90 @@ impl Estimate {
     }
 }
 
-/// Estimates the object's pose in `query` with `config`, through the network: the latent loss
-/// (the stages' `weights.latent`, metric `refine.latent_metric`) joins the image losses where weighted.
-pub fn estimate(renderer: &NetworkRenderer, query: &Query, config: &PoseConfig) -> Result<Estimate, EstimateError> {
-    let latent =
-        |weight: f32| (weight != 0.0).then(|| LatentLoss::new(renderer, query, weight, config.refine.latent_metric));
-    let (coarse, refine) = (latent(config.coarse.weights.latent), latent(config.refine.weights.latent));
-    let coarse_extra = coarse.as_ref().map(|l| l as &dyn CandidateLoss);
-    let refine_extra = refine.as_ref().map(|l| l as &dyn CandidateLoss);
-    estimate_with(renderer, query, config, coarse_extra, refine_extra)
+/// What a search knows of the object beyond its renderer, stage by stage.
+#[derive(Clone, Copy, Default)]
+pub struct Stages<'a> {
+    /// The template bank (for `template_bank`).
+    pub bank: Option<&'a TemplateBank>,
+    /// Terms added to the coarse stage's image losses.
+    pub coarse: Option<&'a dyn CandidateLoss>,
+    /// Terms added to the refinement's image losses.
+    pub refine: Option<&'a dyn CandidateLoss>,
 }
 
-/// Estimates the object's pose in `query` with any renderer and optional extra terms per stage.
+/// The network-side terms of one stage: the latent loss and the colour term where weighted.
+struct StageTerms<'a> {
+    latent: Option<LatentLoss<'a>>,
+    color: Option<ColorTerm>,
+}
+
+impl<'a> StageTerms<'a> {
+    fn new(
+        renderer: &'a NetworkRenderer,
+        object: &LatentObject,
+        query: &'a Query,
+        frame: &ScoringFrame,
+        (weights, config): (&LossWeights, &PoseConfig),
+    ) -> Self {
+        let latent = (weights.latent != 0.0)
+            .then(|| LatentLoss::new(renderer, query, weights.latent, config.refine.latent_metric));
+        let color =
+            (weights.color != 0.0).then(|| ColorTerm::new(query, frame, &object.views, config.ibr, weights.color));
+        StageTerms { latent, color }
+    }
+
+    fn terms(&self) -> Terms<'_> {
+        let latent = self.latent.as_ref().map(|l| l as &dyn CandidateLoss);
+        Terms(latent.into_iter().chain(self.color.as_ref().map(|c| c as &dyn CandidateLoss)).collect())
+    }
+}
+
+/// Estimates the pose of `object` (drawn by `renderer`) in `query` with `config`: the latent loss
+/// (metric `refine.latent_metric`) and the colour term (the object's reference views, `config.ibr`)
+/// join each stage's image losses where its weights give them, and the coarse stage uses the object's
+/// template bank when `coarse.template_bank` is on.
+pub fn estimate(
+    renderer: &NetworkRenderer,
+    object: &LatentObject,
+    query: &Query,
+    config: &PoseConfig,
+) -> Result<Estimate, EstimateError> {
+    let start = Instant::now();
+    let t0 = initial_translation(query).map_err(CoarseError::from)?;
+    let frame = scoring_frame(renderer, query, t0, &config.coarse);
+    let coarse = StageTerms::new(renderer, object, query, &frame, (&config.coarse.weights, config));
+    let refine = StageTerms::new(renderer, object, query, &frame, (&config.refine.weights, config));
+    let (coarse, refine) = (coarse.terms(), refine.terms());
+    let stages = Stages { bank: object.bank.as_ref(), coarse: coarse.some(), refine: refine.some() };
+    let found = estimate_with(renderer, query, config, &stages)?;
+    Ok(Estimate { seconds: start.elapsed().as_secs_f64(), ..found })
+}
+
+/// Estimates the object's pose in `query` with any renderer and what `stages` give.
 pub fn estimate_with(
     renderer: &dyn PoseRenderer,
     query: &Query,
     config: &PoseConfig,
-    coarse_extra: Option<&dyn CandidateLoss>,
-    refine_extra: Option<&dyn CandidateLoss>,
+    stages: &Stages,
 ) -> Result<Estimate, EstimateError> {
     let start = Instant::now();
-    let coarse = coarse_search_with(renderer, query, &config.coarse, coarse_extra)?;
+    let coarse = coarse_search_with(renderer, query, &config.coarse, stages.coarse, stages.bank)?;
     let refined = if config.refine.num_iters == 0 {
         Vec::new()
     } else {
         let frame =
             scoring_frame(renderer, query, initial_translation(query).map_err(CoarseError::from)?, &config.coarse);
-        refine_with(renderer, &frame, &coarse, &config.refine, refine_extra)
+        refine_with(renderer, &frame, &coarse, &config.refine, stages.refine)
     };
     let best = refined.first().or(coarse.first()).copied().ok_or(EstimateError::NoCandidates)?;
     Ok(Estimate { pose: best.pose, loss: best.loss, seconds: start.elapsed().as_secs_f64(), coarse, refined })
 }
 
-/// Refinement only, from given initial poses (the synthetic protocol's "refinement from an initial pose").
+/// Refinement only, from given initial poses (the synthetic protocol's "refinement from an initial
+/// pose"), with the refinement's latent loss and colour term where weighted.
 pub fn refine_from(
-    renderer: &dyn PoseRenderer,
+    renderer: &NetworkRenderer,
+    object: &LatentObject,
     query: &Query,
     initial: &[Rigid],
     config: &PoseConfig,
@@ -87,8 +140,10 @@ pub fn refine_from(
     let start = Instant::now();
     let centre = initial.first().map(|p| p.translation).ok_or(EstimateError::NoCandidates)?;
     let frame = scoring_frame(renderer, query, centre, &config.coarse);
+    let terms = StageTerms::new(renderer, object, query, &frame, (&config.refine.weights, config));
+    let terms = terms.terms();
     let candidates: Vec<Candidate> = initial.iter().map(|&pose| Candidate { pose, loss: f32::INFINITY }).collect();
-    let refined = refine(renderer, &frame, &candidates, &config.refine);
+    let refined = refine_with(renderer, &frame, &candidates, &config.refine, terms.some());
     let best = refined.first().copied().ok_or(EstimateError::NoCandidates)?;
     Ok(Estimate {
         pose: best.pose,

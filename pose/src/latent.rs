@@ -20,6 +20,10 @@ use latentfusion_trainer::data::{CropError, NetView, ViewArrays, zoom};
 use latentfusion_trainer::eval::farthest_point_sampling;
 use latentfusion_trainer::latentfusion::LatentFusion;
 
+use crate::coarse::TemplateBank;
+use crate::ibr::ReferenceView;
+use crate::renderer::PoseRenderer;
+
 pub use loss::{LatentLoss, LatentMetric};
 pub use network::NetworkRenderer;
 
@@ -89,6 +93,17 @@ pub struct LatentObject {
     pub object_scale: f32,
     /// The reference views' cameras, in the order they were encoded.
     pub references: Vec<ReferenceCamera>,
+    /// The reference views as image-based rendering reads them ([`crate::ibr`]): each one's zoom crop
+    /// at [`reference_size`] pixels, in the order of `references`.
+    pub views: Vec<ReferenceView>,
+    /// The coarse lattice rendered once ([`LatentObject::render_bank`]); None until it is.
+    pub bank: Option<TemplateBank>,
+}
+
+/// Side of the stored reference crops for a network of crop side `image_size`: twice it, finer than
+/// the scoring frame's pixels (128 over 1.5 zoom crops by default).
+pub fn reference_size(image_size: usize) -> u32 {
+    2 * image_size as u32
 }
 
 impl LatentObject {
@@ -130,7 +145,7 @@ impl LatentObject {
             .convert::<f32>()
             .try_into_vec::<f32>()
             .map_err(|e| LatentError::Output(format!("{e:?}")))?;
-        let references = chosen
+        let references: Vec<ReferenceCamera> = chosen
             .iter()
             .zip(&crops)
             .map(|(&view, crop)| ReferenceCamera {
@@ -140,7 +155,29 @@ impl LatentObject {
                 viewport: crop.camera.viewport,
             })
             .collect();
-        Ok(LatentObject { latent, shape: [c, d, h, w], model: config.clone(), object_scale, references })
+        let side = reference_size(size);
+        let ibr_views = references
+            .iter()
+            .map(|r| ReferenceView::crop(&scaled(&views[r.view], object_scale), &r.viewport, side))
+            .collect();
+        Ok(LatentObject {
+            latent,
+            shape: [c, d, h, w],
+            model: config.clone(),
+            object_scale,
+            references,
+            views: ibr_views,
+            bank: None,
+        })
+    }
+
+    /// Renders the template bank of `views` viewpoints with `renderer` (this object's), with the first
+    /// reference view's camera at the references' mean distance.
+    pub fn render_bank(&mut self, renderer: &dyn PoseRenderer, views: usize) {
+        let Some(first) = self.references.first() else { return };
+        let z = self.references.iter().map(|r| r.camera_from_object.translation.length()).sum::<f32>();
+        let distance = z / self.references.len() as f32;
+        self.bank = Some(TemplateBank::render(renderer, &first.intrinsics, distance, views));
     }
 }
 

@@ -13,6 +13,7 @@ pub mod config;
 pub mod estimate;
 pub mod evaluate;
 pub mod frame;
+pub mod ibr;
 pub mod latent;
 pub mod losses;
 pub mod metrics;

@@ -22,6 +22,9 @@ pub struct LossWeights {
     pub iou: f32,
     /// The latent loss between Φ′ of the render and of the autoencoded query (network only).
     pub latent: f32,
+    /// This port: 1 − the normalised cross-correlation of the query's colour and the reference views'
+    /// colour reprojected at the query's points ([`crate::ibr::term`]; latent objects only).
+    pub color: f32,
 }
 
 /// The weighted sum of the image terms for each candidate, `[B]`.

@@ -79,7 +79,7 @@ pub fn run(args: EstimateArgs) -> anyhow::Result<()> {
     let renderer = NetworkRenderer::new(loaded.model, &loaded.config, &object, &device)
         .with_context(|| format!("{} does not fit {}", args.object.display(), loaded.weights.display()))?;
     let query = to_query(&view, object.object_scale);
-    let found = estimate(&renderer, &query, &config).context("searching the pose")?;
+    let found = estimate(&renderer, &object, &query, &config).context("searching the pose")?;
     let pose = unscaled(&found.pose, object.object_scale);
     let t = pose.translation;
     let out = PoseJson {

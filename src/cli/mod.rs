@@ -7,6 +7,7 @@ mod generate;
 mod inspect;
 mod metrics;
 mod model;
+mod novel_view;
 mod register;
 mod render;
 mod scale;
@@ -49,6 +50,8 @@ pub enum Command {
     Register(register::RegisterArgs),
     /// Estimate a registered object's pose in one RGB-D image with its mask: POSE.json and an overlay PNG.
     Estimate(estimate::EstimateArgs),
+    /// Render a registered object at any camera: the network's depth, the reference colour reprojected.
+    NovelView(novel_view::NovelViewArgs),
     /// Estimate and score poses over a BOP, MOPED or shard dataset: tables, curves, results.csv, metrics.json.
     Evaluate(evaluate::EvaluateArgs),
     /// Score a BOP results CSV against a BOP dataset: ADD(-S), Proj.2D, (5°, 5 cm), AUCs, MSSD/MSPD AR.
@@ -88,6 +91,7 @@ pub fn run(command: Command) -> anyhow::Result<std::process::ExitCode> {
         Command::EvalRecon(args) => eval_recon::run(args),
         Command::Register(args) => register::run(args),
         Command::Estimate(args) => estimate::run(args),
+        Command::NovelView(args) => novel_view::run(args),
         Command::Evaluate(args) => evaluate::run(args),
         Command::Metrics(args) => metrics::run(args),
     }?;

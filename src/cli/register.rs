@@ -7,7 +7,8 @@ use anyhow::Context;
 use burn::tensor::Device;
 use clap::Args;
 use latentfusion_core::fsutil::prepare_file;
-use latentfusion_pose::latent::LatentObject;
+use latentfusion_pose::coarse::bank::DEFAULT_VIEWS;
+use latentfusion_pose::latent::{LatentObject, NetworkRenderer};
 use latentfusion_pose::readers::{PoseDataset, Role, ShardDataset};
 
 use super::model::ModelArgs;
@@ -48,11 +49,14 @@ pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
     // A crop-mode view is the pinhole image of its own camera, whose K is the crop's (docs/shards.md):
     // encoded as such a full frame, it is zoomed like one (its viewport would need the full frame's K).
     views.iter_mut().for_each(|v| v.camera.viewport = None);
-    let latent = LatentObject::build(&loaded.model, &loaded.config, &views, args.ref_views, 1.0, &device)
+    let mut latent = LatentObject::build(&loaded.model, &loaded.config, &views, args.ref_views, 1.0, &device)
         .with_context(|| format!("encoding {:?}", args.object))?;
+    // The coarse search's template bank, rendered once here instead of for every query.
+    let renderer = NetworkRenderer::new(loaded.model, &loaded.config, &latent, &device)?;
+    latent.render_bank(&renderer, DEFAULT_VIEWS);
     latent.save(&args.out)?;
     println!(
-        "{}: {} of {} views encoded with {} -> {}",
+        "{}: {} of {} views encoded with {}, {DEFAULT_VIEWS} templates -> {}",
         args.object,
         latent.references.len(),
         views.len(),

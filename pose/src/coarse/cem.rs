@@ -5,7 +5,6 @@
 //! With `num_starts` > 0 the same iterations run from several scored lattice rotations instead
 //! ([`super::starts`], this port).
 
-use burn::tensor::Device;
 use glam::{Quat, Vec3};
 use latentfusion_core::Rigid;
 use latentfusion_core::rotation::{qexp, qlog};
@@ -13,14 +12,16 @@ use latentfusion_core::seed;
 use rand::Rng;
 
 use super::Candidate;
-use super::align::AlignTarget;
+use super::bank::TemplateBank;
+use super::bank::search::bank_search;
 use super::config::{CoarseConfig, ConfigError};
+use super::flips::with_flips;
 use super::gmm::{Gmm, standard_normal};
 use super::init::{InitError, initial_translation};
 use super::lattice::{LatticeOptions, evenly_distributed_quats};
+use super::scorer::Scorer;
 use super::starts::multi_start;
-use crate::frame::{FrameTarget, PoseBatch, ScoringFrame, values};
-use crate::losses::{LossWeights, frame_losses};
+use crate::frame::ScoringFrame;
 use crate::query::Query;
 use crate::refine::CandidateLoss;
 use crate::renderer::PoseRenderer;
@@ -60,6 +61,9 @@ pub enum CoarseError {
     /// No initial translation: the query's mask or depth is empty.
     #[error(transparent)]
     Init(#[from] InitError),
+    /// `template_bank` is on but the object has no template bank.
+    #[error("the search uses a template bank (template_bank = true) but the latent object has none: register it again")]
+    NoBank,
 }
 
 /// The elite count at iteration `step` of `num_steps` (original `ExponentialScheduler`): decays
@@ -80,20 +84,31 @@ pub fn coarse_search(
     query: &Query,
     config: &CoarseConfig,
 ) -> Result<Vec<Candidate>, CoarseError> {
-    coarse_search_with(renderer, query, config, None)
+    coarse_search_with(renderer, query, config, None, None)
 }
 
-/// [`coarse_search`] with an `extra` term (the latent loss) added to every candidate's image loss.
+/// [`coarse_search`] with an `extra` term (the latent loss, the colour term) added to every
+/// candidate's image loss, from the object's template `bank` when `config.template_bank` is on, and
+/// with the flips of the best `config.flip_candidates` ([`with_flips`]).
 pub fn coarse_search_with(
     renderer: &dyn PoseRenderer,
     query: &Query,
     config: &CoarseConfig,
     extra: Option<&dyn CandidateLoss>,
+    bank: Option<&TemplateBank>,
 ) -> Result<Vec<Candidate>, CoarseError> {
     config.validate()?;
     let t0 = initial_translation(query)?;
     let scorer = Scorer::new(renderer, query, t0, config, extra);
-    Ok(search(&|poses| scorer.score(poses), t0, config)?)
+    let score = |poses: &[Rigid]| scorer.score(poses);
+    let size = config.ranking_size.max(config.flip_candidates);
+    let wide = CoarseConfig { ranking_size: size, ..config.clone() };
+    let ranking = match (config.template_bank, bank) {
+        (true, Some(bank)) => bank_search(&score, bank, query, t0, config, size),
+        (true, None) => return Err(CoarseError::NoBank),
+        (false, _) => search(&score, t0, &wide)?,
+    };
+    Ok(if config.flip_candidates > 0 { with_flips(&score, ranking, config) } else { ranking })
 }
 
 /// The search's scoring window around `centre`: `frame_size`² pixels over `frame_margin` × the
@@ -218,58 +233,6 @@ fn sample_poses(gmm: &Gmm<6>, config: &CoarseConfig, rng: &mut impl Rng) -> Vec<
     let flips = [Vec3::Z, Vec3::Y, Vec3::X].map(|axis| Quat::from_axis_angle(axis, std::f32::consts::PI));
     let flipped = flips.iter().flat_map(|f| draws.iter().map(move |d| Rigid::from_quat(d.quat() * *f, d.translation)));
     draws.iter().copied().chain(flipped).collect()
-}
-
-/// Renders and scores candidate poses in one frame around the initial translation.
-struct Scorer<'a> {
-    renderer: &'a dyn PoseRenderer,
-    frame: ScoringFrame,
-    target: FrameTarget,
-    weights: LossWeights,
-    batch_size: usize,
-    device: Device,
-    /// An extra per-candidate term (the latent loss).
-    extra: Option<&'a dyn CandidateLoss>,
-    /// The query's side of the translation alignment, when `align_translation` is on.
-    align: Option<AlignTarget>,
-}
-
-impl<'a> Scorer<'a> {
-    fn new(
-        renderer: &'a dyn PoseRenderer,
-        query: &Query,
-        t0: Vec3,
-        config: &CoarseConfig,
-        extra: Option<&'a dyn CandidateLoss>,
-    ) -> Scorer<'a> {
-        let frame = scoring_frame(renderer, query, t0, config);
-        let device = Device::flex();
-        let target = frame.target(&device);
-        let align = config.align_translation.then(|| AlignTarget::new(&frame));
-        let (weights, batch_size) = (config.weights, config.batch_size);
-        Scorer { renderer, frame, target, weights, batch_size, device, extra, align }
-    }
-
-    /// The loss of each pose and its suggested translation, scored `batch_size` at a time.
-    fn score(&self, poses: &[Rigid]) -> Vec<(f32, Vec3)> {
-        poses
-            .chunks(self.batch_size)
-            .flat_map(|chunk| {
-                let batch = PoseBatch::from_poses(chunk, &self.device);
-                let pred = self.frame.predict(self.renderer, &batch);
-                let loss = frame_losses(&pred, &self.target, &self.weights);
-                let losses = values(match self.extra {
-                    Some(extra) => loss + extra.loss(&batch, &pred),
-                    None => loss,
-                });
-                let aligned = match &self.align {
-                    Some(align) => align.translations(&self.frame, chunk, &pred),
-                    None => chunk.iter().map(|p| p.translation).collect(),
-                };
-                losses.into_iter().zip(aligned).collect::<Vec<_>>()
-            })
-            .collect()
-    }
 }
 
 #[cfg(test)]

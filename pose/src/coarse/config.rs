@@ -5,7 +5,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::losses::LossWeights;
 
-/// The cross-entropy search's settings; the defaults are `cross_entropy_quick`.
+/// In-plane turns of the template bank's matching (10°).
+const BANK_ROLLS: usize = 36;
+/// Bank matches rendered per query.
+const BANK_CANDIDATES: usize = 24;
+
+/// The coarse search's settings; the defaults are [`CoarseConfig::bank`], the presets named after the
+/// original's configs leave this port's additions off.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CoarseConfig {
@@ -34,6 +40,17 @@ pub struct CoarseConfig {
     /// This port: each render also suggests the translation that moves its silhouette centroid and
     /// depth onto the query's, and the searches refit (and start) at those ([`super::align`]).
     pub align_translation: bool,
+    /// This port: the lattice is scored against the latent object's template bank ([`super::bank`]),
+    /// rendered once at registration, and only its best `bank_candidates` are rendered; the
+    /// cross-entropy iterations do not run.
+    pub template_bank: bool,
+    /// In-plane turns at which each template is matched (`template_bank`).
+    pub bank_rolls: usize,
+    /// Bank matches rendered and scored per query (`template_bank`).
+    pub bank_candidates: usize,
+    /// This port: the best N candidates are also scored turned 180° about the camera's viewing axis
+    /// and its two image axes ([`super::flips`]; 0 = off).
+    pub flip_candidates: usize,
     /// σ of the Gaussian noise added to every sampled translation (object units).
     pub translation_std: f32,
     /// σ of the Gaussian noise added to every sampled log-quaternion ω (radians, half-angle).
@@ -51,8 +68,9 @@ pub struct CoarseConfig {
 }
 
 impl Default for CoarseConfig {
+    /// The shipped default search, [`CoarseConfig::bank`].
     fn default() -> CoarseConfig {
-        CoarseConfig::quick()
+        CoarseConfig::bank()
     }
 }
 
@@ -81,6 +99,10 @@ impl CoarseConfig {
             init_hemisphere: false,
             num_starts: 0,
             align_translation: false,
+            template_bank: false,
+            bank_rolls: BANK_ROLLS,
+            bank_candidates: BANK_CANDIDATES,
+            flip_candidates: 0,
             translation_std: 0.01,
             quaternion_std: 10f32.to_radians(),
             weights: LossWeights { depth: 1.0, ..LossWeights::default() },
@@ -88,6 +110,19 @@ impl CoarseConfig {
             frame_size: 128,
             frame_margin: 1.5,
             batch_size: 32,
+        }
+    }
+
+    /// This port's default (docs/pose.md): the template bank at 36 rolls, its best 24 matches rendered
+    /// at their aligned translations, the best 6 also flipped; depth and colour; 3 ranked.
+    pub fn bank() -> CoarseConfig {
+        CoarseConfig {
+            template_bank: true,
+            flip_candidates: 6,
+            align_translation: true,
+            ranking_size: 3,
+            weights: LossWeights { depth: 1.0, color: 0.5, ..LossWeights::default() },
+            ..CoarseConfig::quick()
         }
     }
 
@@ -164,6 +199,9 @@ impl CoarseConfig {
         if self.frame_size == 0 || self.batch_size == 0 {
             return bad(if self.frame_size == 0 { "frame_size" } else { "batch_size" }, "must be at least 1");
         }
+        if self.template_bank && (self.bank_rolls == 0 || self.bank_candidates == 0) {
+            return bad(if self.bank_rolls == 0 { "bank_rolls" } else { "bank_candidates" }, "must be at least 1");
+        }
         if !self.frame_margin.is_finite() || self.frame_margin <= 0.0 {
             return bad("frame_margin", "must be finite and positive");
         }
@@ -177,7 +215,7 @@ mod tests {
 
     #[test]
     fn presets_match_the_original_configs() {
-        let q = CoarseConfig::default();
+        let q = CoarseConfig::quick();
         assert_eq!((q.num_samples, q.num_iters, q.num_elites, q.ranking_size), (128, 10, 48, 8));
         assert_eq!(q.num_gmm_components * q.num_samples, 768);
         let l = CoarseConfig::linemod();
@@ -188,8 +226,10 @@ mod tests {
         let lat = CoarseConfig::latent();
         assert_eq!((lat.num_samples, lat.weights.latent, lat.weights.depth), (96, 1.0, 0.0));
         for c in [q, l, s, lat] {
-            assert!(c.validate().is_ok() && c.sample_flipped);
+            assert!(c.validate().is_ok() && c.sample_flipped && !c.template_bank && c.flip_candidates == 0);
         }
+        let bank = CoarseConfig::default();
+        assert!(bank.template_bank && bank.validate().is_ok() && bank.weights.color > 0.0);
     }
 
     #[test]
@@ -197,6 +237,7 @@ mod tests {
         let text = "num_iters = 3\nsample_flipped = false\n[weights]\ndepth = 1.0\nov_depth = 0.5\n";
         let c: CoarseConfig = toml::from_str(text).expect("valid config");
         assert_eq!((c.num_iters, c.sample_flipped, c.weights.ov_depth, c.num_samples), (3, false, 0.5, 128));
+        assert!(c.template_bank, "unset keys take the default search's values");
         assert_eq!(c.draws_per_iter(), 128);
         let back: CoarseConfig = toml::from_str(&toml::to_string(&c).expect("serialises")).expect("parses");
         assert_eq!(back, c);

@@ -4,13 +4,17 @@
 //! distribution. It returns the best candidates seen, ranked by loss, for the refinement.
 
 pub mod align;
+pub mod bank;
 pub mod cem;
 pub mod config;
+pub mod flips;
 pub mod gmm;
 pub mod init;
 pub mod lattice;
+mod scorer;
 pub mod starts;
 
+pub use bank::TemplateBank;
 pub use cem::{CoarseError, coarse_search, coarse_search_with, cross_entropy, elite_count, scoring_frame};
 pub use config::{CoarseConfig, ConfigError};
 pub use init::{InitError, initial_translation};

@@ -1,21 +1,31 @@
 //! The latent object file: the magic `LFLATENT`, the header length (u64 LE), a JSON header (version,
-//! shape, object scale, model config, reference cameras, FNV-1a hash of the payload), then Ψ as f32 LE.
-//! Written atomically; every way a file can be truncated or corrupt is an error naming the file and field.
+//! shape, object scale, model config, reference cameras, the side of the stored reference crops, the
+//! template bank's cameras, FNV-1a hash of the payload), then the payload: Ψ as f32 LE; per reference
+//! view its crop's colour (RGB u8), mask (u8) and depth (f32 LE); the template bank's depths (u16 LE,
+//! d_n quantised over [−1, 1]) and masks (u8). Written atomically; every way a file can be truncated
+//! or corrupt is an error naming the file and field.
+//!
+//! Version 2 added the reference crops and the template bank (version 1 held Ψ and the cameras only);
+//! a version 1 file is an error that says to register the object again.
 
 use std::path::Path;
 
-use latentfusion_core::camera::CameraJson;
+use glam::Quat;
+use image::{GrayImage, ImageBuffer, RgbImage};
+use latentfusion_core::camera::{CameraJson, FullFrameJson};
 use latentfusion_core::fsutil::write_atomic;
 use latentfusion_core::hash::fnv1a;
-use latentfusion_core::{Camera, Viewport};
+use latentfusion_core::{Camera, Intrinsics, Viewport};
 use latentfusion_trainer::config::LatentFusionConfig;
 use serde::{Deserialize, Serialize};
 
-use super::{LatentError, LatentObject, ReferenceCamera};
+use super::{LatentError, LatentObject, ReferenceCamera, reference_size};
+use crate::coarse::TemplateBank;
+use crate::ibr::ReferenceView;
 
 const MAGIC: &[u8; 8] = b"LFLATENT";
 /// The format version written and the only one read.
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -25,7 +35,23 @@ struct Header {
     object_scale: f32,
     model: LatentFusionConfig,
     references: Vec<ReferenceJson>,
+    /// Side of the stored reference crops.
+    reference_size: u32,
+    bank: Option<BankJson>,
     payload_fnv1a: u64,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BankJson {
+    /// Side of each template.
+    size: usize,
+    /// The full-frame camera of the templates.
+    camera: FullFrameJson,
+    distance: f32,
+    camera_dist: f32,
+    /// One unit quaternion (x, y, z, w) per template.
+    rotations: Vec<[f32; 4]>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -40,7 +66,20 @@ struct ReferenceJson {
 impl LatentObject {
     /// Writes the object to `path` atomically (see the module doc for the layout).
     pub fn save(&self, path: &Path) -> Result<(), LatentError> {
-        let payload: Vec<u8> = self.latent.iter().flat_map(|v| v.to_le_bytes()).collect();
+        if self.views.len() != self.references.len() {
+            let reason = format!("{} reference images for {} references", self.views.len(), self.references.len());
+            return Err(LatentError::Input(reason));
+        }
+        let mut payload: Vec<u8> = self.latent.iter().flat_map(|v| v.to_le_bytes()).collect();
+        for view in &self.views {
+            payload.extend(view.color.as_raw());
+            payload.extend(view.mask.as_raw());
+            payload.extend(view.depth.as_raw().iter().flat_map(|v| v.to_le_bytes()));
+        }
+        if let Some(bank) = &self.bank {
+            payload.extend(bank.depth.iter().flat_map(|&d| quantise(d).to_le_bytes()));
+            payload.extend(bank.mask.iter().map(|&m| u8::from(m)));
+        }
         let references = self
             .references
             .iter()
@@ -56,6 +95,8 @@ impl LatentObject {
             object_scale: self.object_scale,
             model: self.model.clone(),
             references,
+            reference_size: self.views.first().map_or(reference_size(self.model.image_size), |v| v.intrinsics.width),
+            bank: self.bank.as_ref().map(bank_json),
             payload_fnv1a: fnv1a(&payload),
         };
         let json = serde_json::to_vec(&header).expect("the header serialises");
@@ -80,18 +121,31 @@ impl LatentObject {
         let header_len = usize::try_from(header_len).ok().filter(|&n| n <= rest).ok_or_else(|| {
             corrupt("header_len", format!("a header of {header_len} bytes, but only {rest} bytes follow (truncated?)"))
         })?;
-        let header: Header = serde_json::from_slice(&bytes[16..16 + header_len])
-            .map_err(|e| corrupt("header", format!("invalid JSON header: {e}")))?;
-        if header.version != VERSION {
-            return Err(corrupt("version", format!("version {} cannot be read (expected {VERSION})", header.version)));
-        }
-        let payload = &bytes[16 + header_len..];
-        let count = header.shape.iter().product::<usize>();
-        if payload.len() != 4 * count {
+        let header_bytes = &bytes[16..16 + header_len];
+        let version = serde_json::from_slice::<VersionOnly>(header_bytes).map(|v| v.version).unwrap_or(VERSION);
+        if version != VERSION {
             let reason = format!(
-                "shape {:?} needs {} bytes, the file has {} (truncated?)",
+                "version {version} cannot be read (this build reads version {VERSION}, which adds the reference \
+                 views' images and the template bank): register the object again with `latentfusion register`"
+            );
+            return Err(corrupt("version", reason));
+        }
+        let header: Header =
+            serde_json::from_slice(header_bytes).map_err(|e| corrupt("header", format!("invalid JSON header: {e}")))?;
+        let payload = &bytes[16 + header_len..];
+        let expected = payload_len(&header).ok_or_else(|| {
+            let reason =
+                format!("shape {:?} and the image sizes describe more bytes than a file can hold", header.shape);
+            corrupt("shape", reason)
+        })?;
+        if payload.len() != expected {
+            let reason = format!(
+                "shape {:?}, {} reference views of {} px and {} templates need {expected} bytes, the file has {} \
+                 (truncated?)",
                 header.shape,
-                4 * count,
+                header.references.len(),
+                header.reference_size,
+                header.bank.as_ref().map_or(0, |b| b.rotations.len()),
                 payload.len()
             );
             return Err(corrupt("shape", reason));
@@ -102,6 +156,7 @@ impl LatentObject {
         if !(header.object_scale.is_finite() && header.object_scale > 0.0) {
             return Err(corrupt("object_scale", format!("must be positive and finite, got {}", header.object_scale)));
         }
+        header.model.parts().map_err(|e| corrupt("model", e.to_string()))?;
         let name = path.display().to_string();
         let references = header
             .references
@@ -110,8 +165,10 @@ impl LatentObject {
             .map(|(i, r)| {
                 let camera = Camera::from_json(&r.camera, &name)
                     .map_err(|e| corrupt(&format!("references[{i}].camera"), e.to_string()))?;
-                let [x0, y0, x1, y1] = r.viewport;
-                let viewport = Viewport { x0, y0, x1, y1 };
+                let viewport = Viewport::from_array(r.viewport).ok_or_else(|| {
+                    let reason = format!("{:?}: expected finite [x0, y0, x1, y1], x1 > x0, y1 > y0", r.viewport);
+                    corrupt(&format!("references[{i}].viewport"), reason)
+                })?;
                 Ok(ReferenceCamera {
                     view: r.view,
                     intrinsics: camera.intrinsics,
@@ -120,20 +177,116 @@ impl LatentObject {
                 })
             })
             .collect::<Result<Vec<_>, LatentError>>()?;
-        let latent = payload.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes"))).collect();
+        let mut payload = Cursor(payload);
+        let count = header.shape.iter().product::<usize>();
+        let latent = f32s(payload.take(4 * count));
+        let views = references.iter().map(|r| read_view(&mut payload, r, header.reference_size)).collect();
+        let bank =
+            header.bank.as_ref().map(|b| read_bank(&mut payload, b)).transpose().map_err(|r| corrupt("bank", r))?;
         Ok(LatentObject {
             latent,
             shape: header.shape,
             model: header.model,
             object_scale: header.object_scale,
             references,
+            views,
+            bank,
         })
     }
+}
+
+/// The header's version alone, read before the rest so that another version's fields are not an error.
+#[derive(Deserialize)]
+struct VersionOnly {
+    version: u32,
+}
+
+/// The payload's bytes that `header` describes; `None` when they overflow `usize` (a hostile
+/// shape or size: the unchecked product panicked in debug builds).
+fn payload_len(header: &Header) -> Option<usize> {
+    let side = header.reference_size as usize;
+    let latent = header.shape.iter().try_fold(4usize, |n, &d| n.checked_mul(d))?;
+    let views = header.references.len().checked_mul(8)?.checked_mul(side)?.checked_mul(side)?;
+    let bank = header
+        .bank
+        .as_ref()
+        .map_or(Some(0), |b| b.rotations.len().checked_mul(3)?.checked_mul(b.size)?.checked_mul(b.size))?;
+    latent.checked_add(views)?.checked_add(bank)
+}
+
+/// Consecutive parts of a payload whose length was checked.
+struct Cursor<'a>(&'a [u8]);
+
+impl<'a> Cursor<'a> {
+    fn take(&mut self, n: usize) -> &'a [u8] {
+        let (head, tail) = self.0.split_at(n);
+        self.0 = tail;
+        head
+    }
+}
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes"))).collect()
+}
+
+/// d_n ∈ [−1, 1] as a u16 count.
+fn quantise(d: f32) -> u16 {
+    ((d.clamp(-1.0, 1.0) + 1.0) * 0.5 * 65535.0).round() as u16
+}
+
+fn dequantise(q: u16) -> f32 {
+    f32::from(q) / 65535.0 * 2.0 - 1.0
+}
+
+/// One reference crop of side `side` at camera `r`.
+fn read_view(payload: &mut Cursor, r: &ReferenceCamera, side: u32) -> ReferenceView {
+    let area = (side * side) as usize;
+    let color = RgbImage::from_raw(side, side, payload.take(3 * area).to_vec()).expect("checked length");
+    let mask = GrayImage::from_raw(side, side, payload.take(area).to_vec()).expect("checked length");
+    let depth = ImageBuffer::from_raw(side, side, f32s(payload.take(4 * area))).expect("checked length");
+    let intrinsics = r.intrinsics.crop(&r.viewport, side);
+    ReferenceView { intrinsics, camera_from_object: r.camera_from_object, color, depth, mask }
+}
+
+fn bank_json(bank: &TemplateBank) -> BankJson {
+    let k = bank.intrinsics;
+    BankJson {
+        size: bank.size,
+        camera: FullFrameJson { width: k.width, height: k.height, k: k.k() },
+        distance: bank.distance,
+        camera_dist: bank.camera_dist,
+        rotations: bank.rotations.iter().map(|q| q.to_array()).collect(),
+    }
+}
+
+fn read_bank(payload: &mut Cursor, json: &BankJson) -> Result<TemplateBank, String> {
+    let n = json.rotations.len() * json.size * json.size;
+    let depth = payload.take(2 * n).chunks_exact(2).map(|b| dequantise(u16::from_le_bytes([b[0], b[1]]))).collect();
+    let mask = payload.take(n).iter().map(|&m| m != 0).collect();
+    let k = json.camera.k;
+    let intrinsics = Intrinsics {
+        fx: k[0][0],
+        fy: k[1][1],
+        cx: k[0][2],
+        cy: k[1][2],
+        width: json.camera.width,
+        height: json.camera.height,
+    };
+    let rotations: Vec<Quat> = json.rotations.iter().map(|&q| Quat::from_array(q)).collect();
+    if rotations.iter().any(|q| !q.is_finite() || (q.length() - 1.0).abs() > 1e-3) {
+        return Err("a template rotation is not a unit quaternion".into());
+    }
+    if !(json.distance.is_finite() && json.distance > 0.0 && intrinsics.fx > 0.0 && intrinsics.fy > 0.0) {
+        return Err("the template camera needs fx, fy and a distance that are positive".into());
+    }
+    let (size, distance, camera_dist) = (json.size, json.distance, json.camera_dist);
+    Ok(TemplateBank { size, intrinsics, distance, camera_dist, rotations, depth, mask })
 }
 
 #[cfg(test)]
 mod tests {
     use glam::{Quat, Vec3};
+    use image::{Luma, Rgb};
     use latentfusion_core::{Intrinsics, Rigid};
 
     use super::*;
@@ -145,12 +298,31 @@ mod tests {
             Vec3::new(0.1, -0.2, 3.0),
         );
         let viewport = Viewport { x0: 100.5, y0: 80.25, x1: 300.5, y1: 280.25 };
+        let side = 4;
+        let view = ReferenceView {
+            intrinsics: k.crop(&viewport, side),
+            camera_from_object: pose,
+            color: RgbImage::from_fn(side, side, |x, y| Rgb([x as u8, y as u8, 7])),
+            mask: GrayImage::from_fn(side, side, |x, _| Luma([if x > 1 { 255 } else { 0 }])),
+            depth: ImageBuffer::from_fn(side, side, |x, y| Luma([if x > 1 { 2.5 + 0.01 * y as f32 } else { 0.0 }])),
+        };
+        let bank = TemplateBank {
+            size: 2,
+            intrinsics: k,
+            distance: 2.5,
+            camera_dist: 9.0,
+            rotations: vec![Quat::IDENTITY, Quat::from_rotation_y(1.0)],
+            depth: vec![-1.0, -0.25, 0.5, 1.0, 0.125, 0.0, -0.75, 0.3],
+            mask: vec![true, false, true, true, false, false, true, false],
+        };
         LatentObject {
             latent: (0..2 * 27).map(|i| (i as f32 * 0.37).sin()).collect(),
             shape: [2, 3, 3, 3],
             model: LatentFusionConfig::smoke(),
             object_scale: 4.5,
             references: vec![ReferenceCamera { view: 5, intrinsics: k, camera_from_object: pose, viewport }],
+            views: vec![view],
+            bank: Some(bank),
         }
     }
 
@@ -167,6 +339,17 @@ mod tests {
         assert_eq!((a.view, a.intrinsics, a.viewport), (b.view, b.intrinsics, b.viewport));
         assert!(a.camera_from_object.rotation.abs_diff_eq(b.camera_from_object.rotation, 1e-6));
         assert_eq!(a.camera_from_object.translation, b.camera_from_object.translation);
+        let (a, b) = (&loaded.views[0], &original.views[0]);
+        assert_eq!((&a.color, &a.mask, &a.depth, a.intrinsics), (&b.color, &b.mask, &b.depth, b.intrinsics));
+        let (a, b) = (loaded.bank.unwrap(), original.bank.unwrap());
+        assert_eq!(
+            (a.size, a.intrinsics, a.distance, a.camera_dist, &a.rotations, &a.mask),
+            (b.size, b.intrinsics, b.distance, b.camera_dist, &b.rotations, &b.mask)
+        );
+        assert!(a.depth.iter().zip(&b.depth).all(|(x, y)| (x - y).abs() < 2e-5), "{:?}", a.depth);
+        // Without a bank.
+        LatentObject { bank: None, ..object() }.save(&path).unwrap();
+        assert!(LatentObject::load(&path).unwrap().bank.is_none());
     }
 
     fn error_of(bytes: &[u8]) -> String {
@@ -198,9 +381,53 @@ mod tests {
             bytes
         };
         // Same-length edits keep the header length valid.
-        let err = error_of(&edit("\"version\":1", "\"version\":7"));
+        let err = error_of(&edit("\"version\":2", "\"version\":7"));
         assert!(err.contains("field `version`") && err.contains("version 7"), "{err}");
         let err = error_of(&edit("\"object_scale\"", "\"object_sca1e\""));
         assert!(err.contains("field `header`") && err.contains("object_sca1e"), "{err}");
+        let err = error_of(&edit("\"distance\":2.5", "\"distance\":0.0"));
+        assert!(err.contains("field `bank`") && err.contains("positive"), "{err}");
+    }
+
+    #[test]
+    fn a_version_1_file_says_to_register_again() {
+        // The version 1 layout: its header had no reference_size or bank, its payload only Ψ.
+        let header =
+            br#"{"version":1,"shape":[1,1,1,1],"object_scale":1.0,"model":{},"references":[],"payload_fnv1a":0}"#;
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend((header.len() as u64).to_le_bytes());
+        bytes.extend(header);
+        bytes.extend(1.0f32.to_le_bytes());
+        let err = error_of(&bytes);
+        assert!(err.contains("field `version`") && err.contains("version 1") && err.contains("register"), "{err}");
+    }
+
+    /// `file` with `from` replaced by `to` in its header, and the header length updated.
+    fn header_edit(file: &[u8], from: &str, to: &str) -> Vec<u8> {
+        let len = u64::from_le_bytes(file[8..16].try_into().unwrap()) as usize;
+        let header = std::str::from_utf8(&file[16..16 + len]).unwrap();
+        assert!(header.contains(from), "{from} not in {header}");
+        let header = header.replace(from, to);
+        [&MAGIC[..], &(header.len() as u64).to_le_bytes(), header.as_bytes(), &file[16 + len..]].concat()
+    }
+
+    #[test]
+    fn sizes_whose_byte_count_overflows_and_empty_viewports_are_corrupt() {
+        // The payload's size overflowed (a panic in debug builds) before it was compared.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("good.lfl");
+        object().save(&path).unwrap();
+        let good = std::fs::read(&path).unwrap();
+        let huge_shape = format!("\"shape\":[{},3,3,3]", usize::MAX);
+        let huge_side = format!("\"reference_size\":{}", u32::MAX);
+        for (from, to) in [("\"shape\":[2,3,3,3]", huge_shape.as_str()), ("\"reference_size\":4", &huge_side)] {
+            let err = error_of(&header_edit(&good, from, to));
+            assert!(err.contains("field `shape`") && err.contains("more bytes than a file can hold"), "{err}");
+        }
+        // An empty or inverted viewport crops nothing.
+        for bad in ["[100.5,80.25,100.5,280.25]", "[300.5,80.25,100.5,280.25]"] {
+            let err = error_of(&header_edit(&good, "[100.5,80.25,300.5,280.25]", bad));
+            assert!(err.contains("field `references[0].viewport`"), "{err}");
+        }
     }
 }

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::latent::LatentMetric;
 use crate::losses::LossWeights;
 
-/// Gradient refinement settings. Defaults: [`RefineConfig::adam_slow`] (the LINEMOD recipe's refiner).
+/// Gradient refinement settings. Defaults: [`RefineConfig::adam_color`] (this port's default search).
 /// The image terms of `weights` go to [`crate::losses::frame_losses`]; `weights.latent` and
 /// `latent_metric` configure the caller's [`crate::latent::LatentLoss`] (passed to
 /// [`crate::refine::refine_with`]).
@@ -43,13 +43,13 @@ pub struct RefineConfigError {
 
 impl Default for RefineConfig {
     fn default() -> Self {
-        RefineConfig::adam_slow()
+        RefineConfig::adam_color()
     }
 }
 
 impl RefineConfig {
     /// The names accepted by [`RefineConfig::preset`].
-    pub const PRESETS: [&'static str; 3] = ["adam_quick", "adam_slow", "adam_latent"];
+    pub const PRESETS: [&'static str; 4] = ["adam_quick", "adam_slow", "adam_latent", "adam_color"];
 
     /// `adam_quick` (MOPED notebook): 100 steps, plateau patience 10 / threshold 1e-4, convergence
     /// patience 10, depth 1 + ov_depth 0.3.
@@ -84,12 +84,25 @@ impl RefineConfig {
         RefineConfig { weights, ..RefineConfig::adam_slow() }
     }
 
+    /// This port's default (docs/pose.md): `adam_quick`'s schedule for at most 60 steps, stopping
+    /// after 8 without improvement, depth 1 + ov_depth 0.3 + colour 0.5.
+    pub fn adam_color() -> Self {
+        RefineConfig {
+            num_iters: 60,
+            plateau_patience: 5,
+            converge_patience: 8,
+            weights: LossWeights { depth: 1.0, ov_depth: 0.3, color: 0.5, ..LossWeights::default() },
+            ..RefineConfig::adam_quick()
+        }
+    }
+
     /// The preset called `name` (one of [`RefineConfig::PRESETS`]).
     pub fn preset(name: &str) -> Option<Self> {
         match name {
             "adam_quick" => Some(RefineConfig::adam_quick()),
             "adam_slow" => Some(RefineConfig::adam_slow()),
             "adam_latent" => Some(RefineConfig::adam_latent()),
+            "adam_color" => Some(RefineConfig::adam_color()),
             _ => None,
         }
     }
@@ -109,7 +122,8 @@ impl RefineConfig {
         }
         let w = &self.weights;
         let named = [("weights.depth", w.depth), ("weights.ov_depth", w.ov_depth), ("weights.mask", w.mask)];
-        let named = named.into_iter().chain([("weights.iou", w.iou), ("weights.latent", w.latent)]);
+        let named =
+            named.into_iter().chain([("weights.iou", w.iou), ("weights.latent", w.latent), ("weights.color", w.color)]);
         for (field, value) in named {
             if !(value.is_finite() && value >= 0.0) {
                 return fail(field, "must be finite and non-negative");
@@ -125,8 +139,8 @@ mod tests {
 
     #[test]
     fn presets_follow_the_original_configs() {
-        let slow = RefineConfig::default();
-        assert_eq!(slow, RefineConfig::adam_slow());
+        let slow = RefineConfig::adam_slow();
+        assert_eq!(RefineConfig::default(), RefineConfig::adam_color());
         assert_eq!((slow.num_iters, slow.plateau_patience, slow.converge_patience), (150, 10, 25));
         assert_eq!((slow.lr, slow.plateau_factor, slow.plateau_threshold, slow.weights.depth), (0.01, 0.5, 1e-5, 1.0));
         let quick = RefineConfig::adam_quick();
@@ -166,5 +180,6 @@ mod tests {
         assert!(bad(|c| c.plateau_factor = 1.0).starts_with("refine.plateau_factor:"));
         assert!(bad(|c| c.plateau_threshold = f32::NAN).starts_with("refine.plateau_threshold:"));
         assert!(bad(|c| c.weights.latent = -1.0).starts_with("refine.weights.latent:"));
+        assert!(bad(|c| c.weights.color = f32::INFINITY).starts_with("refine.weights.color:"));
     }
 }

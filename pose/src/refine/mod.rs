@@ -40,6 +40,23 @@ pub trait CandidateLoss: Sync {
     fn loss(&self, poses: &PoseBatch, prediction: &FramePrediction) -> Tensor<1>;
 }
 
+/// The sum of several terms (the latent loss, the colour term).
+pub struct Terms<'a>(pub Vec<&'a dyn CandidateLoss>);
+
+impl Terms<'_> {
+    /// The sum as one term, None when there is none.
+    pub fn some(&self) -> Option<&dyn CandidateLoss> {
+        (!self.0.is_empty()).then_some(self as &dyn CandidateLoss)
+    }
+}
+
+impl CandidateLoss for Terms<'_> {
+    fn loss(&self, poses: &PoseBatch, prediction: &FramePrediction) -> Tensor<1> {
+        let zero = Tensor::<1>::zeros([poses.len()], &poses.translation.device());
+        self.0.iter().fold(zero, |sum, term| sum + term.loss(poses, prediction))
+    }
+}
+
 /// Refines `candidates` with the image losses of `config.weights` and returns them ranked by loss.
 pub fn refine(
     renderer: &dyn PoseRenderer,
