@@ -105,6 +105,18 @@ mod tests {
     }
 
     #[test]
+    fn the_depth_recipe_is_the_default_search_without_colour() {
+        let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/pose"));
+        let config = PoseConfig::load(&dir.join("depth.toml")).unwrap_or_else(|e| panic!("{e}"));
+        let default = PoseConfig::default();
+        assert!(default.coarse.weights.color > 0.0 && default.refine.weights.color > 0.0);
+        let mut want = default.clone();
+        want.coarse.weights.color = 0.0;
+        want.refine.weights.color = 0.0;
+        assert_eq!(config, want);
+    }
+
+    #[test]
     fn unknown_keys_and_bad_values_name_the_key() {
         let path = Path::new("x.toml");
         let err = PoseConfig::parse("[pose.coarse]\nnum_sample = 3\n", path).unwrap_err().to_string();
