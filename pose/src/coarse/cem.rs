@@ -180,6 +180,24 @@ pub(super) fn score_sorted(score: ScoreFn, poses: Vec<Rigid>) -> Vec<Scored> {
     scored
 }
 
+/// `ranking` with `poses` scored and merged in, and with `align` also merged at the translations their
+/// renders suggest (scored again there), the best `size` kept; also the last poses scored, sorted
+/// (the aligned ones with `align`).
+pub(super) fn score_and_align(
+    score: ScoreFn,
+    poses: Vec<Rigid>,
+    ranking: Vec<Candidate>,
+    (size, align): (usize, bool),
+) -> (Vec<Candidate>, Vec<Scored>) {
+    let mut scored = score_sorted(score, poses);
+    let mut ranking = ranked(ranking, scored.iter().map(|s| s.candidate), size);
+    if align && !scored.is_empty() {
+        scored = score_sorted(score, scored.iter().map(Scored::aligned_pose).collect());
+        ranking = ranked(ranking, scored.iter().map(|s| s.candidate), size);
+    }
+    (ranking, scored)
+}
+
 /// The best `size` of `ranking` and `more` together.
 pub(super) fn ranked(
     mut ranking: Vec<Candidate>,

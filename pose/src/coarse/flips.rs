@@ -8,7 +8,7 @@ use latentfusion_core::Rigid;
 use latentfusion_core::rotation::angular_distance;
 
 use super::Candidate;
-use super::cem::{ScoreFn, Scored, ranked, score_sorted};
+use super::cem::{ScoreFn, score_and_align};
 use super::config::CoarseConfig;
 
 /// Poses of the final ranking are at least this far apart in rotation (radians) when enough are.
@@ -28,14 +28,9 @@ pub fn flips(pose: &Rigid) -> [Rigid; 3] {
 /// `config.flip_candidates` scored and merged (also at their suggested translations with
 /// `align_translation`), cut to `config.ranking_size` distinct poses ([`distinct`]).
 pub(super) fn with_flips(score: ScoreFn, ranking: Vec<Candidate>, config: &CoarseConfig) -> Vec<Candidate> {
-    let wide = ranking.len() + 3 * config.flip_candidates;
     let flipped: Vec<Rigid> = ranking.iter().take(config.flip_candidates).flat_map(|c| flips(&c.pose)).collect();
-    let mut scored = score_sorted(score, flipped);
-    let mut merged = ranked(ranking, scored.iter().map(|s| s.candidate), wide);
-    if config.align_translation && !scored.is_empty() {
-        scored = score_sorted(score, scored.iter().map(Scored::aligned_pose).collect());
-        merged = ranked(merged, scored.iter().map(|s| s.candidate), wide + scored.len());
-    }
+    // Every pose is kept for `distinct` to choose from.
+    let (merged, _) = score_and_align(score, flipped, ranking, (usize::MAX, config.align_translation));
     distinct(merged, config.ranking_size)
 }
 

@@ -11,7 +11,7 @@ use latentfusion_core::Rigid;
 use latentfusion_core::rotation::angular_distance;
 
 use super::Candidate;
-use super::cem::{ScoreFn, Scored, iterate, ranked, score_sorted};
+use super::cem::{ScoreFn, Scored, iterate, ranked, score_and_align, score_sorted};
 use super::config::CoarseConfig;
 use super::gmm::Gmm;
 
@@ -34,13 +34,8 @@ const SNAP_ROUNDS: usize = 2;
 /// With `align_translation` the lattice is scored again at its suggested translations, and the
 /// searches start from those.
 pub(super) fn multi_start(score: ScoreFn, lattice: Vec<Rigid>, config: &CoarseConfig) -> Vec<Candidate> {
-    let mut scored = score_sorted(score, lattice);
     let size = config.ranking_size;
-    let mut ranking = ranked(Vec::new(), scored.iter().map(|s| s.candidate), size);
-    if config.align_translation {
-        scored = score_sorted(score, scored.iter().map(Scored::aligned_pose).collect());
-        ranking = ranked(ranking, scored.iter().map(|s| s.candidate), size);
-    }
+    let (mut ranking, scored) = score_and_align(score, lattice, Vec::new(), (size, config.align_translation));
     let starts = distinct(&scored, config.num_starts);
     let local = CoarseConfig { num_gmm_components: 1, sample_flipped: false, ..config.clone() };
     for (i, start) in starts.iter().enumerate() {

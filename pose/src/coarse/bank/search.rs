@@ -6,7 +6,7 @@ use glam::Vec3;
 
 use super::TemplateBank;
 use crate::coarse::Candidate;
-use crate::coarse::cem::{ScoreFn, Scored, ranked, score_sorted};
+use crate::coarse::cem::{ScoreFn, score_and_align};
 use crate::coarse::config::CoarseConfig;
 use crate::coarse::flips::SEPARATION;
 use crate::query::Query;
@@ -23,11 +23,6 @@ pub(crate) fn bank_search(
 ) -> Vec<Candidate> {
     let matches = bank.best_matches(query, t0, config.bank_rolls, config.bank_candidates, SEPARATION);
     tracing::debug!(matches = matches.len(), best = matches.first().map(|m| m.cost), "template bank");
-    let mut scored = score_sorted(score, matches.iter().map(|m| m.pose).collect());
-    let mut ranking = ranked(Vec::new(), scored.iter().map(|s| s.candidate), size);
-    if config.align_translation {
-        scored = score_sorted(score, scored.iter().map(Scored::aligned_pose).collect());
-        ranking = ranked(ranking, scored.iter().map(|s| s.candidate), size);
-    }
-    ranking
+    let poses = matches.iter().map(|m| m.pose).collect();
+    score_and_align(score, poses, Vec::new(), (size, config.align_translation)).0
 }
