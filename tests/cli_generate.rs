@@ -123,6 +123,22 @@ fn categories_flag_chooses_the_procedural_objects() {
 }
 
 #[test]
+fn lighting_flag_is_recorded_and_changes_the_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (view, object) = (tmp.path().join("v"), tmp.path().join("o"));
+    ok(generate(&view, &[]).output().unwrap());
+    ok(generate(&object, &["--lighting", "object"]).output().unwrap());
+    let config = |dir: &Path| {
+        let index: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("shard-000000.json")).unwrap()).unwrap();
+        index["meta"]["config"].clone()
+    };
+    assert_eq!(config(&object)["lighting"], "object");
+    assert!(config(&view).get("lighting").is_none(), "the default is left out of the written config");
+    assert_ne!(shard_bytes(&view), shard_bytes(&object));
+}
+
+#[test]
 fn bad_input_gives_clear_errors_not_panics() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("bad.toml");

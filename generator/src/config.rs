@@ -41,6 +41,25 @@ pub enum Mode {
     Crop,
 }
 
+/// Where a view's lights come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Lighting {
+    /// Drawn anew for every view, around the object in the camera frame (the original's training
+    /// data: no two views of an object share their lights).
+    #[default]
+    View,
+    /// Drawn once per object and fixed in the object's frame, so that every view of the object sees
+    /// one scene's lighting from its own side (a capture in one room: references and query alike).
+    Object,
+}
+
+impl Lighting {
+    fn is_view(&self) -> bool {
+        *self == Lighting::View
+    }
+}
+
 /// How Beckmann roughness α is drawn.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
@@ -140,6 +159,10 @@ pub struct GenerateConfig {
     pub metalness: [f32; 2],
     /// Number of point lights per view, inclusive range (original 3 to 8).
     pub lights: [u32; 2],
+    /// Lights drawn per view (the original) or once per object. Left out of the written config when
+    /// per view, so that datasets of earlier generators keep their fingerprints.
+    #[serde(skip_serializing_if = "Lighting::is_view")]
+    pub lighting: Lighting,
     /// Light intensity range (original U(1.2, 20)).
     pub light_intensity: [f32; 2],
     /// Light colour range per channel (original U(0.2, 1)).
@@ -181,6 +204,7 @@ impl Default for GenerateConfig {
             roughness: Roughness::Named(RoughnessName::Merl),
             metalness: [0.0, 1.0],
             lights: [3, 8],
+            lighting: Lighting::View,
             light_intensity: [1.2, 20.0],
             light_color: [0.2, 1.0],
             light_distance: [1.5, 3.0],

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use latentfusion_core::fsutil::write_atomic;
 use latentfusion_core::shard::{self, EncodedView, ObjectJson, ShardError, ShardWriter, ViewRecord, encode_view};
@@ -13,11 +14,11 @@ use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 
-use crate::config::{GenerateConfig, Mode};
+use crate::config::{GenerateConfig, Lighting, Mode};
 use crate::fingerprint::{FingerprintError, GENERATOR, check_folder, fingerprint};
 use crate::mesh::{MeshError, TriMesh, discover_meshes, load_mesh, mesh_id};
 use crate::render::{Object, RenderSettings, render_counted};
-use crate::scene::{sample_lights, sample_materials, sample_pose, uniform, view_camera};
+use crate::scene::{lights_in_camera_frame, sample_lights, sample_materials, sample_pose, uniform, view_camera};
 use crate::texture::{TextureError, TextureLibrary};
 use crate::worker::Worker;
 
@@ -235,10 +236,15 @@ impl Job {
         let settings = RenderSettings { spp: self.cfg.spp, bounces: self.cfg.bounces, shadows: self.cfg.shadows };
         let mut views: Vec<View> = Vec::with_capacity(self.cfg.views);
         let mut view_lights = Vec::with_capacity(self.cfg.views);
+        let object_lights = (self.cfg.lighting == Lighting::Object)
+            .then(|| sample_lights(&self.cfg, Vec3::ZERO, &mut seed::rng(shard_seed, &[g as u64, 3])));
         for v in 0..self.cfg.views {
             let mut vrng = seed::rng(shard_seed, &[g as u64, 1, v as u64]);
             let pose = sample_pose(&self.cfg, diameter / 2.0, &mut vrng);
-            let lights = sample_lights(&self.cfg, pose.translation, &mut vrng);
+            let lights = match &object_lights {
+                Some(lights) => lights_in_camera_frame(lights, &pose),
+                None => sample_lights(&self.cfg, pose.translation, &mut vrng),
+            };
             let camera = view_camera(&self.cfg, pose);
             let (view, n) = render_counted(
                 &object,
@@ -317,6 +323,7 @@ fn check_masks(views: &[View]) -> Result<(), String> {
 mod tests {
     use super::*;
     use crate::config::CameraConfig;
+    use crate::render::Light;
 
     /// 2 procedural objects in 2 shards, one 32 × 24 view each.
     fn tiny() -> GenerateConfig {
@@ -353,6 +360,42 @@ mod tests {
         // A tar that lost its index is rewritten, whatever wrote it.
         std::fs::remove_file(&index_path).unwrap();
         assert_eq!(run(tiny(), dir.path()).unwrap().shards_written, 1);
+    }
+
+    /// The point lights of every view of the first object, carried back into the object's frame.
+    fn object_frame_lights(cfg: GenerateConfig) -> Vec<Vec<[f32; 3]>> {
+        let dir = tempfile::tempdir().unwrap();
+        run(cfg, dir.path()).unwrap();
+        let reader = shard::ShardReader::open(&dir.path().join("shard-000000.tar")).unwrap();
+        let key = reader.objects()[0].key.clone();
+        let object = reader.read_object(&key).unwrap();
+        let back = |v: usize, light: &Light| match light {
+            Light::Point { position, .. } => {
+                let pose = reader.read_view(&key, v).unwrap().camera.camera_from_object;
+                Some(pose.inverse().point(Vec3::from(*position)).to_array())
+            }
+            Light::Ambient { .. } => None,
+        };
+        object.views.iter().enumerate().map(|(v, r)| r.lights.iter().filter_map(|l| back(v, l)).collect()).collect()
+    }
+
+    #[test]
+    fn object_lighting_is_one_set_of_lights_fixed_to_the_object() {
+        let views = 3;
+        let fixed = object_frame_lights(GenerateConfig { views, lighting: Lighting::Object, ..tiny() });
+        for lights in &fixed[1..] {
+            assert_eq!(lights.len(), fixed[0].len());
+            for (a, b) in lights.iter().zip(&fixed[0]) {
+                assert!(Vec3::from(*a).distance(Vec3::from(*b)) < 1e-4, "{a:?} vs {b:?}");
+            }
+        }
+        let drawn = object_frame_lights(GenerateConfig { views, ..tiny() });
+        assert_ne!(drawn[0], drawn[1], "per-view lights are drawn anew");
+        // The original's per-view lighting keeps the fingerprints of datasets written before the key.
+        let written = serde_json::to_value(tiny()).unwrap();
+        assert!(written.get("lighting").is_none(), "{written}");
+        let object = GenerateConfig { lighting: Lighting::Object, ..tiny() };
+        assert_ne!(fingerprint(&object).unwrap(), fingerprint(&tiny()).unwrap());
     }
 
     #[test]

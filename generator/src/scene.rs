@@ -112,6 +112,17 @@ pub fn sample_lights(cfg: &GenerateConfig, object_center: Vec3, rng: &mut impl R
     lights
 }
 
+/// `lights` of the object's frame as seen from the camera at `camera_from_object`.
+pub fn lights_in_camera_frame(lights: &[Light], camera_from_object: &Rigid) -> Vec<Light> {
+    let moved = |light: &Light| match *light {
+        Light::Point { position, intensity } => {
+            Light::Point { position: camera_from_object.point(position.into()).into(), intensity }
+        }
+        ambient @ Light::Ambient { .. } => ambient,
+    };
+    lights.iter().map(moved).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use latentfusion_generator::config::{GenerateConfig, Mode};
+use latentfusion_generator::config::{GenerateConfig, Lighting, Mode};
 use latentfusion_generator::job::Job;
 use latentfusion_generator::procedural::Category;
 use latentfusion_generator::worker::Worker;
@@ -39,6 +39,10 @@ pub struct GenerateArgs {
     /// Full frames or zoom crops.
     #[arg(long, value_enum)]
     mode: Option<ModeArg>,
+    /// Lights drawn anew per view (the original's training data) or once per object, fixed in its
+    /// frame (one scene's lighting for every view, as in a capture).
+    #[arg(long, value_enum)]
+    lighting: Option<LightingArg>,
     /// This worker's index (default: from SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX or OMPI_COMM_WORLD_RANK, else 0).
     #[arg(long)]
     shard_index: Option<usize>,
@@ -51,6 +55,12 @@ pub struct GenerateArgs {
 enum ModeArg {
     Full,
     Crop,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum LightingArg {
+    View,
+    Object,
 }
 
 /// Runs the job and prints the summary; a run in which every object failed is an error.
@@ -66,6 +76,10 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     cfg.mode = args.mode.map_or(cfg.mode, |m| match m {
         ModeArg::Full => Mode::Full,
         ModeArg::Crop => Mode::Crop,
+    });
+    cfg.lighting = args.lighting.map_or(cfg.lighting, |l| match l {
+        LightingArg::View => Lighting::View,
+        LightingArg::Object => Lighting::Object,
     });
     cfg.validate(&args.config)?;
     let worker = Worker::resolve(args.shard_index, args.num_shards, |k| std::env::var(k).ok())?;
