@@ -100,6 +100,7 @@ fn dry_run_checks_every_shipped_config_and_writes_nothing() {
         ("configs/paper-128.toml", "72,565,826 parameters"),
         ("configs/original-256.toml", " parameters"),
         ("configs/cpu-small.toml", "77,698 parameters"),
+        ("configs/cpu-medium.toml", "86,738 parameters"),
         ("configs/smoke.toml", " parameters"),
     ] {
         let text = ok(bin().args(["train", "--dry-run", "--config", config, "--data"]).arg(&data).output().unwrap());
