@@ -1,6 +1,7 @@
 //! Scene randomisation: per component a random material, per view a random
-//! object pose that keeps the object in frame and 3 to 8 coloured point lights around it. Every
-//! draw takes an explicit RNG, so a scene is a pure function of its seed.
+//! object pose that keeps the object in frame and 3 to 8 coloured point lights around it (or one
+//! set of lights per object, fixed in its frame). Every draw takes an explicit RNG, so a scene is a
+//! pure function of its seed.
 
 use glam::Vec3;
 use latentfusion_core::rotation::{random_direction, random_rotation};
