@@ -72,3 +72,27 @@ fn refinement_converges_from_perturbed_poses_through_a_differentiable_test_rende
     assert!(converged >= 11, "{converged} of 12 within (2°, 0.02):\n{}", report.join("\n"));
     assert!(within(&refined[0]), "the best-ranked candidate converged: {}", report[0]);
 }
+
+/// With `keep_best`, a candidate comes back at the lowest loss it reached, never worse than where it
+/// started; the same steps without it end worse than they started for some candidate (a learning
+/// rate far too large makes Adam overshoot), so the property is the option's doing.
+#[test]
+fn keep_best_never_returns_a_candidate_worse_than_its_start() {
+    let renderer = SoftVolume::new(32, 15.2);
+    let truth = Rigid::from_quat(random_rotation(&mut seed::rng(5, &[1])), Vec3::new(0.0, 0.02, 2.5));
+    let query = renderer.query(K, truth);
+    let frame = ScoringFrame::new(&query, truth.translation, (48, renderer.camera_dist()), 48, 1.25);
+    let wild = RefineConfig { num_iters: 6, lr: 0.3, plateau_patience: 100, ..RefineConfig::adam_slow() };
+    let loss =
+        |c: &Candidate, config: RefineConfig| refine(&renderer, &frame, std::slice::from_ref(c), &config)[0].loss;
+    let (mut overshoots, candidates) = (0, perturbed(&truth, 4, 13));
+    for c in &candidates {
+        let start = loss(c, RefineConfig { num_iters: 0, ..wild.clone() });
+        let (last, kept) = (loss(c, wild.clone()), loss(c, RefineConfig { keep_best: true, ..wild.clone() }));
+        // (The losses during the steps come from the autodiff device, the others from the plain one.)
+        let at_most = |x: f32| kept <= x * (1.0 + 1e-5);
+        assert!(at_most(start) && at_most(last), "kept {kept}, start {start}, last step {last}");
+        overshoots += usize::from(last > start);
+    }
+    assert!(overshoots > 0, "no candidate ended worse than it started without keep_best");
+}

@@ -25,6 +25,9 @@ pub struct RefineConfig {
     pub plateau_threshold: f32,
     /// Stop after this many consecutive steps improving the best mean loss by less than 1e-6.
     pub converge_patience: usize,
+    /// Return each candidate at the lowest loss it reached (this port) rather than where its last step
+    /// left it (the original's).
+    pub keep_best: bool,
     /// Loss weights.
     pub weights: LossWeights,
     /// Distance of the latent loss: `cosine` (the original code) or `l1` (the paper).
@@ -73,6 +76,7 @@ impl RefineConfig {
             plateau_patience: 10,
             plateau_threshold: 1e-5,
             converge_patience: 25,
+            keep_best: false,
             weights: LossWeights { depth: 1.0, ..LossWeights::default() },
             latent_metric: LatentMetric::Cosine,
         }
@@ -91,6 +95,7 @@ impl RefineConfig {
             num_iters: 60,
             plateau_patience: 5,
             converge_patience: 8,
+            keep_best: true,
             weights: LossWeights { depth: 1.0, ov_depth: 0.3, color: 0.5, ..LossWeights::default() },
             ..RefineConfig::adam_quick()
         }

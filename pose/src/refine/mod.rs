@@ -2,7 +2,8 @@
 //! `pose/estimation.py: GradientPoseEstimator`). Each candidate's log-quaternion ω and translation t get
 //! their own Adam and ReduceLROnPlateau; all candidates are rendered as one batch on an autodiff
 //! device; the loop stops early when the mean loss stops improving; candidates come back ranked by
-//! their loss at the final poses.
+//! their loss at the final poses (the original's) or, with `keep_best`, at the lowest-loss pose each
+//! reached (this port: Adam at a fixed rate wanders once the loss plateaus; docs/pose.md §4).
 //!
 //! The original also optimises the crop viewport, but at lr 0.01 px it barely moves, so it is not a
 //! parameter here: the zoom viewport follows t ([`crate::frame::zoom_viewports`]).
@@ -86,9 +87,14 @@ pub fn refine_with(
     let plateau = Plateau::new(config.lr, config.plateau_factor, config.plateau_patience, config.plateau_threshold);
     let mut plateaus = vec![plateau; params.len()];
     let mut convergence = Convergence::new(config.converge_patience);
+    // Each candidate's lowest loss seen and its pose (the poses before each step's update).
+    let mut best: Vec<(f32, Params)> = params.iter().map(|&p| (f32::INFINITY, p)).collect();
     for step in 0..config.num_iters {
         let (losses, grads) = objective.loss_and_gradient(&params, &target, &device);
         for (i, (loss, grad)) in losses.iter().zip(&grads).enumerate() {
+            if *loss < best[i].0 {
+                best[i] = (*loss, params[i]);
+            }
             // A candidate whose loss or gradient is not finite keeps its pose.
             if loss.is_finite() && grad.iter().all(|g| g.is_finite()) {
                 adams[i].step(&mut params[i], grad, plateaus[i].lr());
@@ -96,15 +102,20 @@ pub fn refine_with(
             }
         }
         let mean = losses.iter().sum::<f32>() / losses.len() as f32;
-        tracing::debug!(step, mean_loss = mean, "refine");
+        tracing::debug!(step, mean_loss = mean, ?losses, "refine");
         if convergence.step(mean) {
             break;
         }
     }
     let plain = Device::flex();
     let losses = objective.losses(&params, &frame.target(&plain), &plain);
-    let mut refined: Vec<Candidate> =
-        params.iter().zip(losses).map(|(p, loss)| Candidate { pose: to_pose(p), loss }).collect();
+    let last = params.iter().zip(losses);
+    let kept = last.zip(&best).map(
+        |((p, loss), &(best_loss, best_p))| {
+            if config.keep_best && best_loss < loss { (best_p, best_loss) } else { (*p, loss) }
+        },
+    );
+    let mut refined: Vec<Candidate> = kept.map(|(p, loss)| Candidate { pose: to_pose(&p), loss }).collect();
     refined.sort_by(|a, b| a.loss.total_cmp(&b.loss));
     refined
 }
