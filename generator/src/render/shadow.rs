@@ -86,15 +86,22 @@ struct Lanes {
 
 impl Lanes {
     fn new(rays: &[Ray]) -> Lanes {
-        let ray = |g: usize, k: usize| rays.get(4 * g + k).unwrap_or(&rays[0]);
-        let lanes = |g: usize, f: &dyn Fn(&Ray) -> f32| Vec4::from_array(std::array::from_fn(|k| f(ray(g, k))));
-        let xyz = |g: usize, f: &dyn Fn(&Ray) -> Vec3A| std::array::from_fn(|c| lanes(g, &|r| f(r)[c]));
-        Lanes {
-            origin: std::array::from_fn(|g| xyz(g, &|r| r.origin)),
-            inv_direction: std::array::from_fn(|g| xyz(g, &|r| r.inv_direction)),
-            tmax: std::array::from_fn(|g| lanes(g, &|r| r.tmax)),
-            groups: rays.len().div_ceil(4),
+        let groups = rays.len().div_ceil(4);
+        let mut lanes = Lanes {
+            origin: [[Vec4::ZERO; 3]; PACKET / 4],
+            inv_direction: [[Vec4::ZERO; 3]; PACKET / 4],
+            tmax: [Vec4::ZERO; PACKET / 4],
+            groups,
+        };
+        for i in 0..4 * groups {
+            let (g, k, r) = (i / 4, i % 4, rays.get(i).unwrap_or(&rays[0]));
+            for c in 0..3 {
+                lanes.origin[g][c][k] = r.origin[c];
+                lanes.inv_direction[g][c][k] = r.inv_direction[c];
+            }
+            lanes.tmax[g][k] = r.tmax;
         }
+        lanes
     }
 
     /// The rays of `open` that meet the box of `node` before their tmax: obvhs `Aabb::intersect_ray`
