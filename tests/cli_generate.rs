@@ -347,3 +347,17 @@ fn meshes_that_normalise_to_nothing_are_skipped_and_render_refuses_them() {
         assert!(!r.join("mask.png").exists());
     }
 }
+
+#[test]
+fn a_reader_that_goes_away_ends_inspect_without_a_panic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("d");
+    ok(generate(&data, &[]).output().unwrap());
+    let mut cmd = bin();
+    cmd.arg("inspect").arg(data.join("shard-000000.tar")).arg("--out").arg(tmp.path().join("s.png"));
+    let mut child = cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    drop(child.stdout.take()); // `| head` that has read what it wanted
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked") && out.status.code() != Some(101), "{:?}: {err}", out.status);
+}
