@@ -8,12 +8,13 @@ mod slow;
 #[path = "support/soft_volume.rs"]
 mod soft_volume;
 
+use burn::tensor::{Tensor, TensorData};
 use glam::{Quat, Vec3};
 use latentfusion_core::rotation::{angular_distance, random_direction, random_rotation};
 use latentfusion_core::{Intrinsics, Rigid, seed};
 use latentfusion_pose::coarse::Candidate;
-use latentfusion_pose::frame::ScoringFrame;
-use latentfusion_pose::refine::{RefineConfig, refine};
+use latentfusion_pose::frame::{FramePrediction, PoseBatch, ScoringFrame};
+use latentfusion_pose::refine::{CandidateLoss, RefineConfig, refine, refine_with};
 use latentfusion_pose::renderer::PoseRenderer;
 use rand::Rng;
 use soft_volume::SoftVolume;
@@ -95,4 +96,35 @@ fn keep_best_never_returns_a_candidate_worse_than_its_start() {
         overshoots += usize::from(last > start);
     }
     assert!(overshoots > 0, "no candidate ended worse than it started without keep_best");
+}
+
+/// An extra term that adds `penalty` to the first candidate's loss only.
+struct PenaliseFirst(f32);
+
+impl CandidateLoss for PenaliseFirst {
+    fn loss(&self, poses: &PoseBatch, _prediction: &FramePrediction) -> Tensor<1> {
+        let mut values = vec![0.0; poses.len()];
+        values[0] = self.0;
+        Tensor::from_data(TensorData::new(values, [poses.len()]), &poses.translation.device())
+    }
+}
+
+/// With `rank_by_image` the refined candidates are ranked by the image losses alone: the true pose,
+/// which an extra term penalises, ranks first with it and last without it.
+#[test]
+fn rank_by_image_ranks_by_the_image_losses_without_the_extra_terms() {
+    let renderer = SoftVolume::new(32, 15.2);
+    let truth = Rigid::from_quat(random_rotation(&mut seed::rng(5, &[3])), Vec3::new(0.0, 0.02, 2.5));
+    let query = renderer.query(K, truth);
+    let frame = ScoringFrame::new(&query, truth.translation, (48, renderer.camera_dist()), 48, 1.25);
+    let mut candidates = vec![Candidate { pose: truth, loss: f32::INFINITY }];
+    candidates.extend(perturbed(&truth, 2, 17));
+    let rank = |rank_by_image: bool| {
+        let config = RefineConfig { num_iters: 0, rank_by_image, ..RefineConfig::adam_slow() };
+        let refined = refine_with(&renderer, &frame, &candidates, &config, Some(&PenaliseFirst(10.0)));
+        refined.iter().map(|c| errors(&c.pose, &truth).0).collect::<Vec<f32>>()
+    };
+    let (by_image, by_total) = (rank(true), rank(false));
+    assert!(by_image[0] < 1e-3, "the truth first by its image loss: {by_image:?}");
+    assert!(by_total[2] < 1e-3, "the truth last with the penalty: {by_total:?}");
 }

@@ -28,6 +28,9 @@ pub struct RefineConfig {
     /// Return each candidate at the lowest loss it reached (this port) rather than where its last step
     /// left it (the original's).
     pub keep_best: bool,
+    /// Rank the refined candidates by the image losses alone, without the extra terms (colour, latent)
+    /// that steered them (this port: the colour term proposes, depth decides; docs/pose.md §4).
+    pub rank_by_image: bool,
     /// Loss weights.
     pub weights: LossWeights,
     /// Distance of the latent loss: `cosine` (the original code) or `l1` (the paper).
@@ -77,6 +80,7 @@ impl RefineConfig {
             plateau_threshold: 1e-5,
             converge_patience: 25,
             keep_best: false,
+            rank_by_image: false,
             weights: LossWeights { depth: 1.0, ..LossWeights::default() },
             latent_metric: LatentMetric::Cosine,
         }
@@ -96,6 +100,7 @@ impl RefineConfig {
             plateau_patience: 5,
             converge_patience: 8,
             keep_best: true,
+            rank_by_image: true,
             weights: LossWeights { depth: 1.0, ov_depth: 0.3, color: 0.5, ..LossWeights::default() },
             ..RefineConfig::adam_quick()
         }

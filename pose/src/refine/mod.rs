@@ -3,7 +3,8 @@
 //! their own Adam and ReduceLROnPlateau; all candidates are rendered as one batch on an autodiff
 //! device; the loop stops early when the mean loss stops improving; candidates come back ranked by
 //! their loss at the final poses (the original's) or, with `keep_best`, at the lowest-loss pose each
-//! reached (this port: Adam at a fixed rate wanders once the loss plateaus; docs/pose.md §4).
+//! reached (this port: Adam at a fixed rate wanders once the loss plateaus; docs/pose.md §4), and with
+//! `rank_by_image` ranked by the image losses alone.
 //!
 //! The original also optimises the crop viewport, but at lr 0.01 px it barely moves, so it is not a
 //! parameter here: the zoom viewport follows t ([`crate::frame::zoom_viewports`]).
@@ -108,14 +109,20 @@ pub fn refine_with(
         }
     }
     let plain = Device::flex();
-    let losses = objective.losses(&params, &frame.target(&plain), &plain);
+    let plain_target = frame.target(&plain);
+    let losses = objective.losses(&params, &plain_target, &plain);
     let last = params.iter().zip(losses);
     let kept = last.zip(&best).map(
         |((p, loss), &(best_loss, best_p))| {
             if config.keep_best && best_loss < loss { (best_p, best_loss) } else { (*p, loss) }
         },
     );
-    let mut refined: Vec<Candidate> = kept.map(|(p, loss)| Candidate { pose: to_pose(&p), loss }).collect();
+    let (kept, mut losses): (Vec<Params>, Vec<f32>) = kept.unzip();
+    if config.rank_by_image && extra.is_some() {
+        losses = Objective { extra: None, ..objective }.losses(&kept, &plain_target, &plain);
+    }
+    let mut refined: Vec<Candidate> =
+        kept.iter().zip(losses).map(|(p, loss)| Candidate { pose: to_pose(p), loss }).collect();
     refined.sort_by(|a, b| a.loss.total_cmp(&b.loss));
     refined
 }
