@@ -74,15 +74,21 @@ fn refinement_converges_from_perturbed_poses_through_a_differentiable_test_rende
     assert!(within(&refined[0]), "the best-ranked candidate converged: {}", report[0]);
 }
 
+/// A 32³ soft volume at a random pose (seed stream `stream`) and its 48² scoring frame.
+fn small_scene(stream: u64) -> (SoftVolume, Rigid, ScoringFrame) {
+    let renderer = SoftVolume::new(32, 15.2);
+    let truth = Rigid::from_quat(random_rotation(&mut seed::rng(5, &[stream])), Vec3::new(0.0, 0.02, 2.5));
+    let query = renderer.query(K, truth);
+    let frame = ScoringFrame::new(&query, truth.translation, (48, renderer.camera_dist()), 48, 1.25);
+    (renderer, truth, frame)
+}
+
 /// With `keep_best`, a candidate comes back at the lowest loss it reached, never worse than where it
 /// started; the same steps without it end worse than they started for some candidate (a learning
 /// rate far too large makes Adam overshoot), so the property is the option's doing.
 #[test]
 fn keep_best_never_returns_a_candidate_worse_than_its_start() {
-    let renderer = SoftVolume::new(32, 15.2);
-    let truth = Rigid::from_quat(random_rotation(&mut seed::rng(5, &[1])), Vec3::new(0.0, 0.02, 2.5));
-    let query = renderer.query(K, truth);
-    let frame = ScoringFrame::new(&query, truth.translation, (48, renderer.camera_dist()), 48, 1.25);
+    let (renderer, truth, frame) = small_scene(1);
     let wild = RefineConfig { num_iters: 6, lr: 0.3, plateau_patience: 100, ..RefineConfig::adam_slow() };
     let loss =
         |c: &Candidate, config: RefineConfig| refine(&renderer, &frame, std::slice::from_ref(c), &config)[0].loss;
@@ -113,10 +119,7 @@ impl CandidateLoss for PenaliseFirst {
 /// which an extra term penalises, ranks first with it and last without it.
 #[test]
 fn rank_by_image_ranks_by_the_image_losses_without_the_extra_terms() {
-    let renderer = SoftVolume::new(32, 15.2);
-    let truth = Rigid::from_quat(random_rotation(&mut seed::rng(5, &[3])), Vec3::new(0.0, 0.02, 2.5));
-    let query = renderer.query(K, truth);
-    let frame = ScoringFrame::new(&query, truth.translation, (48, renderer.camera_dist()), 48, 1.25);
+    let (renderer, truth, frame) = small_scene(3);
     let mut candidates = vec![Candidate { pose: truth, loss: f32::INFINITY }];
     candidates.extend(perturbed(&truth, 2, 17));
     let rank = |rank_by_image: bool| {
