@@ -131,3 +131,42 @@ fn rank_by_image_ranks_by_the_image_losses_without_the_extra_terms() {
     assert!(by_image[0] < 1e-3, "the truth first by its image loss: {by_image:?}");
     assert!(by_total[2] < 1e-3, "the truth last with the penalty: {by_total:?}");
 }
+
+/// With `flip_starts` a candidate's 180° turns are refined beside it: from the truth turned about the
+/// image's x axis (a front/back flip), the best refined pose is the truth; without them it stays
+/// turned.
+#[test]
+fn flip_starts_refine_the_turns_that_undo_a_front_back_flip() {
+    let (renderer, truth, frame) = small_scene(4);
+    let flipped = latentfusion_pose::coarse::flips::flips(&truth)[1];
+    let start = [Candidate { pose: flipped, loss: f32::INFINITY }];
+    let best = |flip_starts: usize| {
+        let config = RefineConfig { num_iters: 4, flip_starts, ..RefineConfig::adam_slow() };
+        let refined = refine(&renderer, &frame, &start, &config);
+        (refined.len(), errors(&refined[0].pose, &truth).0.to_degrees())
+    };
+    let ((n_with, with), (n_without, without)) = (best(1), best(0));
+    assert_eq!((n_with, n_without), (4, 1), "the start and its three turns");
+    assert!(with < 5.0, "the turn back found: {with:.1}°");
+    assert!(without > 150.0, "refinement alone does not undo the flip: {without:.1}°");
+}
+
+/// The turned starts leave the refinement of the candidates as it is without them: from the truth,
+/// whose loss stalls at once, the candidate stops after `converge_patience` steps and comes back at
+/// the same pose, although its turns, far off, would still be improving.
+#[test]
+fn flip_starts_leave_the_refinement_of_the_candidates_as_it_was() {
+    let (renderer, truth, frame) = small_scene(6);
+    let candidates = [Candidate { pose: truth, loss: f32::INFINITY }];
+    let near = |flip_starts: usize| {
+        let config = RefineConfig { num_iters: 14, converge_patience: 3, flip_starts, ..RefineConfig::adam_slow() };
+        let refined = refine(&renderer, &frame, &candidates, &config);
+        let near: Vec<Rigid> =
+            refined.iter().map(|c| c.pose).filter(|p| errors(p, &truth).0 < 90f32.to_radians()).collect();
+        (refined.len(), near)
+    };
+    let ((n_with, with), (n_without, without)) = (near(1), near(0));
+    assert_eq!((n_with, n_without, with.len(), without.len()), (4, 1, 1, 1));
+    let (rotation, translation) = errors(&with[0], &without[0]);
+    assert!(rotation < 1e-4 && translation < 1e-5, "{rotation} rad, {translation} apart");
+}

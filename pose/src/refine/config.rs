@@ -31,6 +31,10 @@ pub struct RefineConfig {
     /// Rank the refined candidates by the image losses alone, without the extra terms (colour, latent)
     /// that steered them (this port: the colour term proposes, depth decides; docs/pose.md §4).
     pub rank_by_image: bool,
+    /// The first `flip_starts` candidates (the coarse ranking's best) are also refined turned 180° (the
+    /// three turns of [`crate::coarse::flips::flips`]), so that a front/back flip the coarse ranking
+    /// preferred still meets the truth on the refined losses (this port; 0 = off, the original's).
+    pub flip_starts: usize,
     /// Loss weights.
     pub weights: LossWeights,
     /// Distance of the latent loss: `cosine` (the original code) or `l1` (the paper).
@@ -81,6 +85,7 @@ impl RefineConfig {
             converge_patience: 25,
             keep_best: false,
             rank_by_image: false,
+            flip_starts: 0,
             weights: LossWeights { depth: 1.0, ..LossWeights::default() },
             latent_metric: LatentMetric::Cosine,
         }
@@ -101,6 +106,7 @@ impl RefineConfig {
             converge_patience: 8,
             keep_best: true,
             rank_by_image: true,
+            flip_starts: 1,
             weights: LossWeights { depth: 1.0, ov_depth: 0.3, color: 0.5, ..LossWeights::default() },
             ..RefineConfig::adam_quick()
         }

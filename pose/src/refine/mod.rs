@@ -4,7 +4,8 @@
 //! device; the loop stops early when the mean loss stops improving; candidates come back ranked by
 //! their loss at the final poses (the original's) or, with `keep_best`, at the lowest-loss pose each
 //! reached (this port: Adam at a fixed rate wanders once the loss plateaus; docs/pose.md §4), and with
-//! `rank_by_image` ranked by the image losses alone.
+//! `rank_by_image` ranked by the image losses alone; with `flip_starts` the best candidates' 180° turns
+//! are refined beside them.
 //!
 //! The original also optimises the crop viewport, but at lr 0.01 px it barely moves, so it is not a
 //! parameter here: the zoom viewport follows t ([`crate::frame::zoom_viewports`]).
@@ -25,12 +26,17 @@ use plateau::Plateau;
 pub use rotation::rotation_from_log_quat;
 
 use crate::coarse::Candidate;
+use crate::coarse::flips::flips;
 use crate::frame::{FramePrediction, FrameTarget, PoseBatch, ScoringFrame, values};
 use crate::losses::frame_losses;
 use crate::renderer::PoseRenderer;
 
 /// The parameters of one candidate: ω (3) then t (3).
 type Params = [f32; 6];
+
+/// Steps a turned start ([`RefineConfig::flip_starts`]) is refined before it must beat every one of
+/// the candidates to stay.
+const TRIAL_STEPS: usize = 10;
 
 /// Stop when the best mean loss improved by less than this for `converge_patience` steps.
 const CONVERGE_DELTA: f32 = 1e-6;
@@ -59,7 +65,8 @@ impl CandidateLoss for Terms<'_> {
     }
 }
 
-/// Refines `candidates` with the image losses of `config.weights` and returns them ranked by loss.
+/// Refines `candidates` (and the 180° turns of the first `config.flip_starts`) with the image losses
+/// of `config.weights` and returns them ranked by loss.
 pub fn refine(
     renderer: &dyn PoseRenderer,
     frame: &ScoringFrame,
@@ -69,7 +76,10 @@ pub fn refine(
     refine_with(renderer, frame, candidates, config, None)
 }
 
-/// [`refine`] with an optional `extra` term added to every candidate's loss.
+/// [`refine`] with an optional `extra` term added to every candidate's loss. The turned starts of
+/// `config.flip_starts` ride in the same batch, for [`TRIAL_STEPS`] steps or, where one then beats
+/// every one of `candidates`, to the end; the stopping rule reads the mean loss of `candidates` alone,
+/// so that `candidates` are refined as they are without them.
 pub fn refine_with(
     renderer: &dyn PoseRenderer,
     frame: &ScoringFrame,
@@ -77,52 +87,10 @@ pub fn refine_with(
     config: &RefineConfig,
     extra: Option<&dyn CandidateLoss>,
 ) -> Vec<Candidate> {
-    if candidates.is_empty() {
-        return Vec::new();
-    }
     let objective = Objective { renderer, frame, config, extra };
-    let device = Device::flex().autodiff();
-    let target = frame.target(&device);
-    let mut params: Vec<Params> = candidates.iter().map(|c| to_params(&c.pose)).collect();
-    let mut adams = vec![Adam::<6>::default(); params.len()];
-    let plateau = Plateau::new(config.lr, config.plateau_factor, config.plateau_patience, config.plateau_threshold);
-    let mut plateaus = vec![plateau; params.len()];
-    let mut convergence = Convergence::new(config.converge_patience);
-    // Each candidate's lowest loss seen and its pose (the poses before each step's update).
-    let mut best: Vec<(f32, Params)> = params.iter().map(|&p| (f32::INFINITY, p)).collect();
-    for step in 0..config.num_iters {
-        let (losses, grads) = objective.loss_and_gradient(&params, &target, &device);
-        for (i, (loss, grad)) in losses.iter().zip(&grads).enumerate() {
-            if *loss < best[i].0 {
-                best[i] = (*loss, params[i]);
-            }
-            // A candidate whose loss or gradient is not finite keeps its pose.
-            if loss.is_finite() && grad.iter().all(|g| g.is_finite()) {
-                adams[i].step(&mut params[i], grad, plateaus[i].lr());
-                plateaus[i].step(*loss);
-            }
-        }
-        let mean = losses.iter().sum::<f32>() / losses.len() as f32;
-        tracing::debug!(step, mean_loss = mean, ?losses, "refine");
-        if convergence.step(mean) {
-            break;
-        }
-    }
-    let plain = Device::flex();
-    let plain_target = frame.target(&plain);
-    let losses = objective.losses(&params, &plain_target, &plain);
-    let last = params.iter().zip(losses);
-    let kept = last.zip(&best).map(
-        |((p, loss), &(best_loss, best_p))| {
-            if config.keep_best && best_loss < loss { (best_p, best_loss) } else { (*p, loss) }
-        },
-    );
-    let (kept, mut losses): (Vec<Params>, Vec<f32>) = kept.unzip();
-    if config.rank_by_image && extra.is_some() {
-        losses = Objective { extra: None, ..objective }.losses(&kept, &plain_target, &plain);
-    }
-    let mut refined: Vec<Candidate> =
-        kept.iter().zip(losses).map(|(p, loss)| Candidate { pose: to_pose(p), loss }).collect();
+    let starts: Vec<Rigid> = candidates.iter().map(|c| c.pose).collect();
+    let turned = starts.iter().take(config.flip_starts).flat_map(flips).collect::<Vec<_>>();
+    let mut refined = objective.refine_batch(&[starts, turned].concat(), candidates.len());
     refined.sort_by(|a, b| a.loss.total_cmp(&b.loss));
     refined
 }
@@ -179,6 +147,73 @@ impl Objective<'_> {
     fn losses(&self, params: &[Params], target: &FrameTarget, device: &Device) -> Vec<f32> {
         let (omega, translation) = tensors(params, device);
         values(self.forward(omega, translation, target))
+    }
+
+    /// Refines `starts` as one batch on an autodiff device, stopping on the mean loss of the first
+    /// `watched`; the others (turned starts) leave the batch after [`TRIAL_STEPS`] unless one's loss is
+    /// then below the best of the watched. Each candidate comes back at its last pose, or at its
+    /// lowest-loss one with `keep_best`, with its ranking loss (unsorted).
+    fn refine_batch(&self, starts: &[Rigid], watched: usize) -> Vec<Candidate> {
+        if starts.is_empty() {
+            return Vec::new();
+        }
+        let config = self.config;
+        let device = Device::flex().autodiff();
+        let target = self.frame.target(&device);
+        let mut params: Vec<Params> = starts.iter().map(to_params).collect();
+        let mut adams = vec![Adam::<6>::default(); params.len()];
+        let plateau = Plateau::new(config.lr, config.plateau_factor, config.plateau_patience, config.plateau_threshold);
+        let mut plateaus = vec![plateau; params.len()];
+        let mut convergence = Convergence::new(config.converge_patience);
+        // Each candidate's lowest loss seen and its pose (the poses before each step's update).
+        let mut best: Vec<(f32, Params)> = params.iter().map(|&p| (f32::INFINITY, p)).collect();
+        let mut active: Vec<usize> = (0..params.len()).collect();
+        for step in 0..config.num_iters {
+            let batch: Vec<Params> = active.iter().map(|&i| params[i]).collect();
+            let (losses, grads) = self.loss_and_gradient(&batch, &target, &device);
+            for ((&i, loss), grad) in active.iter().zip(&losses).zip(&grads) {
+                if *loss < best[i].0 {
+                    best[i] = (*loss, params[i]);
+                }
+                // A candidate whose loss or gradient is not finite keeps its pose.
+                if loss.is_finite() && grad.iter().all(|g| g.is_finite()) {
+                    adams[i].step(&mut params[i], grad, plateaus[i].lr());
+                    plateaus[i].step(*loss);
+                }
+            }
+            let mean = losses[..watched].iter().sum::<f32>() / watched as f32;
+            tracing::debug!(step, mean_loss = mean, ?losses, "refine");
+            if convergence.step(mean) {
+                break;
+            }
+            if step + 1 == TRIAL_STEPS {
+                let best_watched = losses[..watched].iter().copied().fold(f32::INFINITY, f32::min);
+                active = active
+                    .into_iter()
+                    .zip(&losses)
+                    .filter(|&(i, l)| i < watched || *l < best_watched)
+                    .map(|(i, _)| i)
+                    .collect();
+            }
+        }
+        self.ranked(&params, &best)
+    }
+
+    /// The candidates kept from the final `params` and each one's `best` (loss, pose), with their
+    /// ranking losses: the full loss, or the image losses alone with `rank_by_image`.
+    fn ranked(&self, params: &[Params], best: &[(f32, Params)]) -> Vec<Candidate> {
+        let plain = Device::flex();
+        let target = self.frame.target(&plain);
+        let losses = self.losses(params, &target, &plain);
+        let last = params.iter().zip(losses);
+        let kept = last.zip(best).map(|((p, loss), &(best_loss, best_p))| {
+            if self.config.keep_best && best_loss < loss { (best_p, best_loss) } else { (*p, loss) }
+        });
+        let (kept, mut losses): (Vec<Params>, Vec<f32>) = kept.unzip();
+        if self.config.rank_by_image && self.extra.is_some() {
+            losses = Objective { extra: None, ..*self }.losses(&kept, &target, &plain);
+        }
+        kept.iter().zip(losses).map(|(p, loss)| Candidate { pose: to_pose(p), loss }).collect()
     }
 }
 
