@@ -1,7 +1,7 @@
 //! Fine stage: gradient refinement of the coarse candidates through the renderer (paper §4.2, original
 //! `pose/estimation.py: GradientPoseEstimator`). Each candidate's log-quaternion ω and translation t get
 //! their own Adam and ReduceLROnPlateau; all candidates are rendered as one batch on an autodiff
-//! device; the loop stops early when the mean loss stops improving; candidates come back ranked by
+//! device; the loop stops early when the candidates' mean loss stops improving; candidates come back ranked by
 //! their loss at the final poses (the original's) or, with `keep_best`, at the lowest-loss pose each
 //! reached (this port: Adam at a fixed rate wanders once the loss plateaus; docs/pose.md §4), and with
 //! `rank_by_image` ranked by the image losses alone; with `flip_starts` the best candidates' 180° turns
