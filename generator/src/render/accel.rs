@@ -75,12 +75,10 @@ impl Accel {
         &self.bvh.nodes
     }
 
-    /// Whether `ray` hits one of the triangles of leaf `node` before tmax (the leaf step of
-    /// [`Accel::occluded_ray`]).
+    /// The triangles of leaf `node` (the leaf step of [`Accel::occluded_ray`] tests each of them).
     #[inline]
-    pub fn leaf_hit(&self, node: &Bvh2Node, ray: &Ray) -> bool {
-        let prims = node.first_index as usize..(node.first_index + node.prim_count) as usize;
-        self.tris[prims].iter().any(|t| t.intersect(ray) < ray.tmax)
+    pub fn leaf_triangles(&self, node: &Bvh2Node) -> &[RtTriangle] {
+        &self.tris[node.first_index as usize..(node.first_index + node.prim_count) as usize]
     }
 }
 

@@ -3,9 +3,9 @@
 //! light through the box of their origins' central projections, cut at the farthest origin's depth,
 //! so a node is visited once per packet and culled when its box lies outside one of the pyramid's six
 //! planes (Reshetov et al. 2005, "Multi-Level Ray Tracing Algorithm": frustum culling of a beam);
-//! within it each still-unblocked ray takes the box test its own traversal would (four rays at a
-//! time in SIMD lanes), down to the leaves and the ray tracer's own triangle test (obvhs
-//! `RtTriangle::intersect`), and a ray is done at its first hit.
+//! within it each still-unblocked ray takes the box test its own traversal would, down to the leaves
+//! and the ray tracer's own triangle test (obvhs `RtTriangle::intersect`), both four rays at a time
+//! in SIMD lanes, and a ray is done at its first hit.
 //!
 //! A ray tests exactly the boxes and triangles of its own traversal (the pyramid holds every segment,
 //! its planes widened by a margin far above rounding, so it culls no box a ray meets), so the answer
@@ -14,6 +14,7 @@
 use glam::{Vec3, Vec3A, Vec4};
 use obvhs::bvh2::node::Bvh2Node;
 use obvhs::ray::Ray;
+use obvhs::rt_triangle::RtTriangle;
 
 use super::accel::Accel;
 
@@ -76,10 +77,12 @@ impl Pyramid {
 }
 
 /// A packet's rays in SIMD lanes of four (lane k of group g is ray 4g + k; missing rays repeat ray
-/// 0): origins, inverse directions and tmax, component by component.
+/// 0): origins, directions, inverse directions, tmin and tmax, component by component.
 struct Lanes {
     origin: [[Vec4; 3]; PACKET / 4],
+    direction: [[Vec4; 3]; PACKET / 4],
     inv_direction: [[Vec4; 3]; PACKET / 4],
+    tmin: [Vec4; PACKET / 4],
     tmax: [Vec4; PACKET / 4],
     groups: usize,
 }
@@ -89,7 +92,9 @@ impl Lanes {
         let groups = rays.len().div_ceil(4);
         let mut lanes = Lanes {
             origin: [[Vec4::ZERO; 3]; PACKET / 4],
+            direction: [[Vec4::ZERO; 3]; PACKET / 4],
             inv_direction: [[Vec4::ZERO; 3]; PACKET / 4],
+            tmin: [Vec4::ZERO; PACKET / 4],
             tmax: [Vec4::ZERO; PACKET / 4],
             groups,
         };
@@ -97,8 +102,10 @@ impl Lanes {
             let (g, k, r) = (i / 4, i % 4, rays.get(i).unwrap_or(&rays[0]));
             for c in 0..3 {
                 lanes.origin[g][c][k] = r.origin[c];
+                lanes.direction[g][c][k] = r.direction[c];
                 lanes.inv_direction[g][c][k] = r.inv_direction[c];
             }
+            lanes.tmin[g][k] = r.tmin;
             lanes.tmax[g][k] = r.tmax;
         }
         lanes
@@ -126,6 +133,37 @@ impl Lanes {
             met |= (u64::from(hit.bitmask()) & want) << (4 * g);
         }
         met
+    }
+
+    /// The rays of `open` that hit one of `tris` with t in [tmin, tmax): obvhs
+    /// `RtTriangle::intersect` (the leaf step of [`Accel::occluded_ray`]) four rays at a time, with
+    /// the same operations in the same order on each lane, so the same answer.
+    #[inline]
+    fn leaf(&self, tris: &[RtTriangle], open: u64) -> u64 {
+        let mut hit = 0;
+        for tri in tris {
+            let [v0, e1, e2, ng] = [tri.v0, tri.e1, tri.e2, tri.ng].map(|v| v.to_array().map(Vec4::splat));
+            for g in 0..self.groups {
+                let want = (open & !hit) >> (4 * g) & 0xf;
+                if want == 0 {
+                    continue;
+                }
+                let (o, d) = (&self.origin[g], &self.direction[g]);
+                let c = [0, 1, 2].map(|k| v0[k] - o[k]);
+                // r = d × c and the dot products summed as glam's Vec3A does: (x + y) + z.
+                let r = [d[1] * c[2] - c[1] * d[2], d[2] * c[0] - c[2] * d[0], d[0] * c[1] - c[0] * d[1]];
+                let dot = |a: &[Vec4; 3], b: &[Vec4; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+                let inv_det = Vec4::ONE / dot(&ng, d);
+                let u = dot(&r, &e2) * inv_det;
+                let v = dot(&r, &e1) * inv_det;
+                let w = Vec4::ONE - u - v;
+                let t = dot(&ng, &c) * inv_det;
+                let signs = u.is_negative_bitmask() | v.is_negative_bitmask() | w.is_negative_bitmask();
+                let ok = inv_det.cmpne(Vec4::ZERO) & t.cmpge(self.tmin[g]) & t.cmplt(self.tmax[g]);
+                hit |= (u64::from(ok.bitmask() & !signs) & want) << (4 * g);
+            }
+        }
+        hit
     }
 }
 
@@ -158,28 +196,12 @@ pub fn occluded_packet(accel: &Accel, light: Vec3, rays: &[Ray], stack: &mut Vec
             stack.extend([(node.first_index, open), (node.first_index + 1, open)]);
             continue;
         }
-        for r in bits(open) {
-            if accel.leaf_hit(node, &rays[r]) {
-                blocked |= 1 << r;
-            }
-        }
+        blocked |= lanes.leaf(accel.leaf_triangles(node), open);
         if blocked == all {
             break;
         }
     }
     blocked
-}
-
-/// The indices of the set bits of `mask`, ascending.
-#[inline]
-fn bits(mut mask: u64) -> impl Iterator<Item = usize> {
-    std::iter::from_fn(move || {
-        (mask != 0).then(|| {
-            let r = mask.trailing_zeros() as usize;
-            mask &= mask - 1;
-            r
-        })
-    })
 }
 
 #[cfg(test)]
