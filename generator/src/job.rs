@@ -8,8 +8,8 @@ use std::time::Instant;
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use latentfusion_core::fsutil::write_atomic;
+use latentfusion_core::seed;
 use latentfusion_core::shard::{self, EncodedView, ObjectJson, ShardError, ShardWriter, ViewRecord, encode_view};
-use latentfusion_core::{View, seed};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
@@ -45,6 +45,17 @@ pub enum JobError {
         /// Underlying error.
         source: std::io::Error,
     },
+}
+
+/// An object's key, record and encoded views, ready for its shard.
+type RenderedObject = (String, ObjectJson, Vec<EncodedView>);
+
+/// One rendered view: its shard members, whether its mask is empty, its lights and the rays traced.
+struct RenderedView {
+    encoded: Result<EncodedView, ShardError>,
+    empty: bool,
+    lights: Vec<crate::render::Light>,
+    rays: u64,
 }
 
 /// An object that was skipped, and why.
@@ -185,8 +196,12 @@ impl Job {
         // Opened at the first object kept: a shard whose every object failed is not written, so that
         // a rerun tries it again instead of finding an empty shard complete.
         let mut writer = None;
-        for g in self.shard_objects(s) {
-            match self.render_object(shard_seed, g, bar, &mut summary.rays) {
+        // Objects are rendered in parallel (each from its own seed) and written in index order.
+        let objects: Vec<usize> = self.shard_objects(s).collect();
+        let rendered: Vec<_> = objects.par_iter().map(|&g| (g, self.render_object(shard_seed, g, bar))).collect();
+        for (g, (rays, result)) in rendered {
+            summary.rays += rays;
+            match result {
                 Ok((key, object_json, views)) => {
                     if writer.is_none() {
                         let created = ShardWriter::create(&self.out, s, meta.clone())?;
@@ -215,16 +230,14 @@ impl Job {
         Ok(())
     }
 
-    /// Builds object `g` and renders and encodes its views.
-    fn render_object(
-        &self,
-        shard_seed: u64,
-        g: usize,
-        bar: &ProgressBar,
-        rays: &mut u64,
-    ) -> Result<(String, ObjectJson, Vec<EncodedView>), Failure> {
+    /// Builds object `g` and renders and encodes its views (in parallel: each view has its own seed);
+    /// also the number of rays traced.
+    fn render_object(&self, shard_seed: u64, g: usize, bar: &ProgressBar) -> (u64, Result<RenderedObject, Failure>) {
         let mut rng = seed::rng(shard_seed, &[g as u64, 0]);
-        let (key, source, mesh) = self.object_mesh(g, &mut rng)?;
+        let (key, source, mesh) = match self.object_mesh(g, &mut rng) {
+            Ok(built) => built,
+            Err(failure) => return (0, Err(failure)),
+        };
         let fail = |reason: String| Failure { object: Some(g), source: source.clone(), reason };
         let mut mesh = mesh;
         let diameter = uniform(&mut rng, self.cfg.diameter);
@@ -234,36 +247,39 @@ impl Job {
         let triangles = mesh.triangles.len();
         let object = Object::new(mesh, materials);
         let settings = RenderSettings { spp: self.cfg.spp, bounces: self.cfg.bounces, shadows: self.cfg.shadows };
-        let mut views: Vec<View> = Vec::with_capacity(self.cfg.views);
-        let mut view_lights = Vec::with_capacity(self.cfg.views);
         let object_lights = (self.cfg.lighting == Lighting::Object)
             .then(|| sample_lights(&self.cfg, Vec3::ZERO, &mut seed::rng(shard_seed, &[g as u64, 3])));
-        for v in 0..self.cfg.views {
-            let mut vrng = seed::rng(shard_seed, &[g as u64, 1, v as u64]);
-            let pose = sample_pose(&self.cfg, diameter / 2.0, &mut vrng);
-            let lights = match &object_lights {
-                Some(lights) => lights_in_camera_frame(lights, &pose),
-                None => sample_lights(&self.cfg, pose.translation, &mut vrng),
-            };
-            let camera = view_camera(&self.cfg, pose);
-            let (view, n) = render_counted(
-                &object,
-                &camera,
-                &lights,
-                &settings,
-                seed::derive(shard_seed, &[g as u64, 2, v as u64]),
-            );
-            *rays += n;
-            views.push(view);
-            view_lights.push(ViewRecord { lights });
-            bar.inc(1);
-        }
-        check_masks(&views).map_err(fail)?;
         let full = self.cfg.camera.intrinsics();
         let full_frame = (self.cfg.mode == Mode::Crop).then_some(&full);
-        let encoded: Result<Vec<EncodedView>, ShardError> =
-            views.par_iter().map(|v| encode_view(v, full_frame)).collect();
-        let encoded = encoded.map_err(|e| fail(e.to_string()))?;
+        // Each view is encoded as soon as it is rendered, so encoding overlaps other views' rendering.
+        let views: Vec<RenderedView> = (0..self.cfg.views)
+            .into_par_iter()
+            .map(|v| {
+                let mut vrng = seed::rng(shard_seed, &[g as u64, 1, v as u64]);
+                let pose = sample_pose(&self.cfg, diameter / 2.0, &mut vrng);
+                let lights = match &object_lights {
+                    Some(lights) => lights_in_camera_frame(lights, &pose),
+                    None => sample_lights(&self.cfg, pose.translation, &mut vrng),
+                };
+                let camera = view_camera(&self.cfg, pose);
+                let view_seed = seed::derive(shard_seed, &[g as u64, 2, v as u64]);
+                let (view, rays) = render_counted(&object, &camera, &lights, &settings, view_seed);
+                bar.inc(1);
+                RenderedView { encoded: encode_view(&view, full_frame), empty: view.mask_area() == 0, lights, rays }
+            })
+            .collect();
+        let rays = views.iter().map(|v| v.rays).sum();
+        let result = check_masks(&views).map_err(&fail).and_then(|()| {
+            let (records, encoded): (Vec<ViewRecord>, Vec<_>) =
+                views.into_iter().map(|v| (ViewRecord { lights: v.lights }, v.encoded)).unzip();
+            let encoded: Vec<EncodedView> =
+                encoded.into_iter().collect::<Result<_, ShardError>>().map_err(|e| fail(e.to_string()))?;
+            Ok((records, encoded))
+        });
+        let (view_lights, encoded) = match result {
+            Ok(views) => views,
+            Err(failure) => return (rays, Err(failure)),
+        };
         let object_json = ObjectJson {
             key: key.clone(),
             index: g as u64,
@@ -274,7 +290,7 @@ impl Job {
             materials: material_records,
             views: view_lights,
         };
-        Ok((key, object_json, encoded))
+        (rays, Ok((key, object_json, encoded)))
     }
 
     /// The mesh of object `g` with its key and a description of its source.
@@ -307,8 +323,8 @@ impl Job {
 
 /// A kept object is seen in every view: the pose sampler keeps its bounding sphere in frame, so an
 /// empty mask means a mesh that normalisation collapsed (an outlying vertex far from the rest).
-fn check_masks(views: &[View]) -> Result<(), String> {
-    let empty: Vec<usize> = views.iter().enumerate().filter(|(_, v)| v.mask_area() == 0).map(|(i, _)| i).collect();
+fn check_masks(views: &[RenderedView]) -> Result<(), String> {
+    let empty: Vec<usize> = views.iter().enumerate().filter(|(_, v)| v.empty).map(|(i, _)| i).collect();
     match empty.first() {
         None => Ok(()),
         Some(first) => Err(format!(
