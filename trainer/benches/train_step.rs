@@ -16,9 +16,11 @@
 //! inside the trainer (the `latentfusion::stage` tracing spans of `LatentFusion::encode`/`render` and
 //! of the loss and backward). Writes bench-out/train_step.json.
 
+use std::alloc::{GlobalAlloc, Layout};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -45,9 +47,60 @@ use tracing::{Subscriber, debug_span};
 use tracing_subscriber::layer::{Context, Layer, SubscriberExt};
 use tracing_subscriber::registry::LookupSpan;
 
-/// The allocator of the `latentfusion` binary, so that the step is timed as `latentfusion train` runs it.
+/// The allocator of the `latentfusion` binary, so that the step is timed as `latentfusion train` runs
+/// it, counting the buffers of at least [`BUFFER_BYTES`]: every op that writes a fresh output tensor
+/// allocates one, so their number per step is a lower bound on the ops of a step.
 #[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+static ALLOCATOR: Counting = Counting(mimalloc::MiMalloc);
+
+/// Allocations of at least this many bytes count as tensor buffers.
+const BUFFER_BYTES: usize = 4096;
+
+/// Buffers of at least [`BUFFER_BYTES`] allocated so far, and their bytes.
+static BUFFERS: AtomicU64 = AtomicU64::new(0);
+static BUFFER_TOTAL: AtomicU64 = AtomicU64::new(0);
+
+/// mimalloc with a count of the large allocations.
+struct Counting(mimalloc::MiMalloc);
+
+// SAFETY: every call is forwarded unchanged to mimalloc; the counters only observe the sizes.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count(layout.size());
+        // SAFETY: the caller's contract is mimalloc's.
+        unsafe { self.0.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count(layout.size());
+        // SAFETY: as above.
+        unsafe { self.0.alloc_zeroed(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as above.
+        unsafe { self.0.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count(new_size);
+        // SAFETY: as above.
+        unsafe { self.0.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[inline]
+fn count(size: usize) {
+    if size >= BUFFER_BYTES {
+        BUFFERS.fetch_add(1, Ordering::Relaxed);
+        BUFFER_TOTAL.fetch_add(size as u64, Ordering::Relaxed);
+    }
+}
+
+/// (buffers, bytes) allocated so far.
+fn buffers() -> (u64, u64) {
+    (BUFFERS.load(Ordering::Relaxed), BUFFER_TOTAL.load(Ordering::Relaxed))
+}
 
 /// The profiled stages, in order (the same names as bench_train_torch.py's STAGES): the
 /// `latentfusion::stage` spans of the trainer, and the optimizer step timed here.
@@ -427,6 +480,11 @@ fn report(spec: &Spec, burn: &Value, torch: &Value) -> Value {
             );
         }
     }
+    if let (Some(n), Some(mb)) = (num(burn, "buffers_per_step"), num(burn, "buffer_mb_per_step")) {
+        println!(
+            "burn: {n:.0} tensor buffers (>= {BUFFER_BYTES} bytes, one per op writing a fresh output) a step, {mb:.0} MB"
+        );
+    }
     let mut failed = Vec::new();
     let mut checks = json!({});
     if let (Some(b), Some(t)) = (num(burn, "median_s"), num(torch, "median_s")) {
@@ -529,10 +587,11 @@ fn burn_worker(spec_path: &Path) -> Result<Value, String> {
     let mut optim = adam(&TrainConfig { lr: o.lr, betas: o.betas, epsilon: o.epsilon, ..TrainConfig::paper() });
     let devices = [device.clone()];
     let (mut seconds, mut losses, mut cpu, mut profile) = (Vec::new(), Vec::new(), 0.0, Vec::new());
+    let mut allocated = Vec::new();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(spec.threads).build().map_err(|e| e.to_string())?;
     for step in 0..spec.warmup + spec.steps {
         stages.take();
-        let (start, start_cpu) = (Instant::now(), cpu_seconds());
+        let (start, start_cpu, start_buffers) = (Instant::now(), cpu_seconds(), buffers());
         let run = |model: LatentFusion, optim: &mut ModuleOptimizer| {
             let (grads, terms) = batch_gradients(&model, &batch, &devices, 1, &objective, step as u64);
             (debug_span!(target: STAGE_TARGET, "optimizer").in_scope(|| optim.step(o.lr, model, grads)), terms)
@@ -547,6 +606,8 @@ fn burn_worker(spec_path: &Path) -> Result<Value, String> {
         if step >= spec.warmup {
             cpu += cpu_seconds() - start_cpu;
             profile.push(stages.take());
+            let (n, bytes) = buffers();
+            allocated.push((n - start_buffers.0, bytes - start_buffers.1));
         }
         eprintln!("[burn] step {}: {:.3} s, loss {:.6}", step + 1, seconds[step], terms.total);
     }
@@ -557,7 +618,9 @@ fn burn_worker(spec_path: &Path) -> Result<Value, String> {
     Ok(json!({"ok": true, "params": model.num_params(), "step_s": seconds, "median_s": median(&timed),
         "min_s": timed.iter().copied().fold(f64::INFINITY, f64::min), "timed_s": timed, "losses": losses,
         "peak_mb": peak_mb, "base_mb": base_mb, "cpu_per_wall": cpu / seconds[spec.warmup..].iter().sum::<f64>(),
-        "threads": rayon::current_num_threads(), "steps": spec.steps, "profile": profile}))
+        "threads": rayon::current_num_threads(), "steps": spec.steps, "profile": profile,
+        "buffers_per_step": median(&allocated.iter().map(|a| a.0 as f64).collect::<Vec<_>>()),
+        "buffer_mb_per_step": median(&allocated.iter().map(|a| a.1 as f64 / 1e6).collect::<Vec<_>>())}))
 }
 
 /// Seconds spent inside each `latentfusion::stage` span since the last [`StageTimes::take`].
