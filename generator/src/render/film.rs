@@ -6,6 +6,7 @@ use std::sync::LazyLock;
 use glam::Vec3;
 use image::{GrayImage, ImageBuffer, RgbImage};
 use latentfusion_core::{Camera, View};
+use rayon::prelude::*;
 
 /// One pixel of the film.
 #[derive(Clone, Copy, Debug, Default)]
@@ -64,23 +65,24 @@ pub fn encode_srgb8(x: f32) -> u8 {
 /// Develops the pixels of `rect` = [x0, y0, x1, y1) (row-major, the rectangle's width) into a View
 /// seen by `camera`; everything outside the rectangle is background.
 pub fn develop(pixels: &[Pixel], rect: [usize; 4], camera: Camera) -> View {
-    let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
+    let (w, h) = (camera.intrinsics.width as usize, camera.intrinsics.height as usize);
     let [x0, y0, x1, _] = rect;
     let width = x1 - x0;
-    let mut rgb = vec![0u8; w as usize * h as usize * 3];
-    let mut depth = vec![0f32; w as usize * h as usize];
-    let mut mask = vec![0u8; w as usize * h as usize];
-    for (r, row) in pixels.chunks_exact(width.max(1)).enumerate() {
-        let start = (y0 + r) * w as usize + x0;
+    let mut rgb = vec![0u8; w * h * 3];
+    let mut depth = vec![0f32; w * h];
+    let mut mask = vec![0u8; w * h];
+    // Rows in parallel: the planes' first touch (page faults) is a large part of a full frame's cost.
+    let rows = rgb.par_chunks_mut(w * 3).zip(depth.par_chunks_mut(w)).zip(mask.par_chunks_mut(w));
+    rows.skip(y0).zip(pixels.par_chunks(width.max(1))).for_each(|(((rgb, depth), mask), row)| {
         for (i, p) in row.iter().enumerate() {
             if p.color != Vec3::ZERO {
-                let out = &mut rgb[(start + i) * 3..(start + i) * 3 + 3];
-                out.copy_from_slice(&p.color.to_array().map(encode_srgb8));
+                rgb[(x0 + i) * 3..(x0 + i) * 3 + 3].copy_from_slice(&p.color.to_array().map(encode_srgb8));
             }
-            depth[start + i] = p.depth;
-            mask[start + i] = if p.hit { 255 } else { 0 };
+            depth[x0 + i] = p.depth;
+            mask[x0 + i] = if p.hit { 255 } else { 0 };
         }
-    }
+    });
+    let (w, h) = (w as u32, h as u32);
     View {
         color: RgbImage::from_raw(w, h, rgb).expect("film size matches the camera"),
         depth: ImageBuffer::from_raw(w, h, depth).expect("film size matches the camera"),
