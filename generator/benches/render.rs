@@ -101,9 +101,9 @@ fn main() {
 }
 
 /// The whole `generate` pipeline (object, BVH, render, PNG encoding, tar) in views/s, full frames vs
-/// 128 x 128 crops, on 4 procedural objects x 32 views (the default) with the default randomisation.
+/// 128 x 128 crops, on 4 procedural objects x 8 views with the default randomisation.
 fn pipeline_throughput(out: &Path) -> Value {
-    println!("\ngenerate pipeline (render + PNG encoding + shard), 4 procedural objects x 32 views:");
+    println!("\ngenerate pipeline (render + PNG encoding + shard), 4 procedural objects x 8 views:");
     let mut rows = Vec::new();
     for (mode, spp) in [(Mode::Full, 1), (Mode::Crop, 1), (Mode::Crop, 4)] {
         let dir = out.join(format!("pipeline-{mode:?}-{spp}"));
