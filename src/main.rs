@@ -11,6 +11,7 @@ use clap::Parser;
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> std::process::ExitCode {
+    latentfusion_trainer::allocator::keep_freed_pages();
     default_sigpipe();
     let args = cli::Cli::parse();
     cli::init_logging(args.verbose, args.quiet);

@@ -557,6 +557,7 @@ fn print_profile(burn: &Value, torch: Option<&Value>) {
 /// The Burn side in its own process: seeded init, `warmup + steps` trainer steps, peak RSS, and with
 /// `profile` the stage spans of the timed steps.
 fn burn_worker(spec_path: &Path) -> Result<Value, String> {
+    latentfusion_trainer::allocator::keep_freed_pages();
     let text = std::fs::read_to_string(spec_path).map_err(|e| format!("{}: {e}", spec_path.display()))?;
     let spec: Spec = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", spec_path.display()))?;
     // RAYON_NUM_THREADS is set by the parent; this only matters when the worker is run by hand.

@@ -2,7 +2,7 @@
 //! on the Flex CPU backend (`cuda` feature for GPUs).
 //!
 //! Pipeline: shard → batch (data) → network (modeling → fusion → rendering) → losses → checkpoint.
-// `unsafe` only in ops::gemm (the call into the gemm crate).
+// `unsafe` only in ops::gemm (the call into the gemm crate) and allocator (mimalloc's option setter).
 #![deny(unsafe_code)]
 
 /// Evaluates `$body` inside a debug span `$name` of target `latentfusion::stage`: the stages of a
@@ -14,6 +14,7 @@ macro_rules! stage {
     }};
 }
 
+pub mod allocator;
 pub mod blocks;
 pub mod config;
 pub mod data;
