@@ -17,7 +17,7 @@ use serde_json::json;
 use crate::config::{GenerateConfig, Lighting, Mode};
 use crate::fingerprint::{FingerprintError, GENERATOR, check_folder, fingerprint};
 use crate::mesh::{MeshError, TriMesh, discover_meshes, load_mesh, mesh_id};
-use crate::render::{Object, RenderSettings, render_counted};
+use crate::render::{Light, Object, RenderSettings, render_counted};
 use crate::scene::{lights_in_camera_frame, sample_lights, sample_materials, sample_pose, uniform, view_camera};
 use crate::texture::{TextureError, TextureLibrary};
 use crate::worker::Worker;
@@ -54,7 +54,7 @@ type RenderedObject = (String, ObjectJson, Vec<EncodedView>);
 struct RenderedView {
     encoded: Result<EncodedView, ShardError>,
     empty: bool,
-    lights: Vec<crate::render::Light>,
+    lights: Vec<Light>,
     rays: u64,
 }
 
@@ -269,17 +269,17 @@ impl Job {
             })
             .collect();
         let rays = views.iter().map(|v| v.rays).sum();
-        let result = check_masks(&views).map_err(&fail).and_then(|()| {
-            let (records, encoded): (Vec<ViewRecord>, Vec<_>) =
-                views.into_iter().map(|v| (ViewRecord { lights: v.lights }, v.encoded)).unzip();
-            let encoded: Vec<EncodedView> =
-                encoded.into_iter().collect::<Result<_, ShardError>>().map_err(|e| fail(e.to_string()))?;
-            Ok((records, encoded))
-        });
-        let (view_lights, encoded) = match result {
-            Ok(views) => views,
-            Err(failure) => return (rays, Err(failure)),
-        };
+        if let Err(reason) = check_masks(&views) {
+            return (rays, Err(fail(reason)));
+        }
+        let (mut view_lights, mut encoded) = (Vec::with_capacity(views.len()), Vec::with_capacity(views.len()));
+        for view in views {
+            view_lights.push(ViewRecord { lights: view.lights });
+            match view.encoded {
+                Ok(members) => encoded.push(members),
+                Err(e) => return (rays, Err(fail(e.to_string()))),
+            }
+        }
         let object_json = ObjectJson {
             key: key.clone(),
             index: g as u64,

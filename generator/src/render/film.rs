@@ -71,7 +71,7 @@ pub fn develop(pixels: &[Pixel], rect: [usize; 4], camera: Camera) -> View {
     let mut rgb = vec![0u8; w * h * 3];
     let mut depth = vec![0f32; w * h];
     let mut mask = vec![0u8; w * h];
-    // Rows in parallel: the planes' first touch (page faults) is a large part of a full frame's cost.
+    // Rows in parallel: a full frame's planes are 640 x 480 however small the object's box.
     let rows = rgb.par_chunks_mut(w * 3).zip(depth.par_chunks_mut(w)).zip(mask.par_chunks_mut(w));
     rows.skip(y0).zip(pixels.par_chunks(width.max(1))).for_each(|(((rgb, depth), mask), row)| {
         for (i, p) in row.iter().enumerate() {
