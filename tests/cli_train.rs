@@ -163,3 +163,18 @@ fn a_build_without_mpi_refuses_to_be_one_of_several_processes() {
         assert!(!run.exists(), "{var}: the refused run wrote {}", run.display());
     }
 }
+
+/// The settings of a config file: its lines without comments and blank lines.
+fn settings(path: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(path)).unwrap();
+    let lines = text.lines().map(|line| line.split('#').next().unwrap_or("").trim().to_string());
+    lines.filter(|line| !line.is_empty()).collect()
+}
+
+#[test]
+fn the_shipped_model_was_trained_with_the_cpu_medium_config() {
+    // README: `train --config configs/cpu-medium.toml` reproduces models/default.safetensors.
+    let (shipped, scale) = (settings("models/default.toml"), settings("configs/cpu-medium.toml"));
+    assert!(shipped.iter().any(|line| line == "steps = 10000"), "{shipped:?}");
+    assert_eq!(shipped, scale, "models/default.toml and configs/cpu-medium.toml differ");
+}
