@@ -172,7 +172,7 @@ fn settings(path: &str) -> Vec<String> {
 }
 
 #[test]
-fn the_shipped_model_was_trained_with_the_cpu_medium_config() {
+fn the_shipped_model_s_config_holds_the_settings_of_cpu_medium() {
     // README: `train --config configs/cpu-medium.toml` reproduces models/default.safetensors.
     let (shipped, scale) = (settings("models/default.toml"), settings("configs/cpu-medium.toml"));
     assert!(shipped.iter().any(|line| line == "steps = 10000"), "{shipped:?}");
